@@ -1,0 +1,101 @@
+"""The backend protocol: what every simulator module provides (batch-first numpy, float64,
+world frame z-up, quaternions (w, x, y, z))."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+PHYSICS_DT = 0.005  # s, 200 Hz
+
+# Parameters `randomize` accepts: name -> per-env shape suffix.
+RANDOMIZABLE = {
+    "friction": (),          # ground friction coefficient of the robot's contacts
+    "restitution": (),       # coefficient of restitution of the robot's contacts
+    "base_mass_offset": (),  # kg added to the base link
+    "base_com_offset": (3,), # m added to the base link's centre of mass (base frame)
+    "kp_scale": (),          # multiplies kp of every leg joint
+    "kd_scale": (),          # multiplies kd of every joint
+    "motor_strength": (),    # multiplies every motor torque before the torque-speed clip
+}
+
+
+@dataclass
+class RobotState:
+    base_pos: np.ndarray       # (N, 3) m, world
+    base_quat: np.ndarray      # (N, 4) (w, x, y, z), body -> world
+    base_lin_vel: np.ndarray   # (N, 3) m/s, world
+    base_ang_vel: np.ndarray   # (N, 3) rad/s, body frame
+    joint_pos: np.ndarray      # (N, J) rad, spec order
+    joint_vel: np.ndarray      # (N, J) rad/s
+    joint_torque: np.ndarray   # (N, J) N m, applied on the last substep
+    contact_forces: np.ndarray  # (N, n_foot_links, 3) N, world, force of the ground on the link
+    trunk_contact: np.ndarray  # (N,) bool, a trunk link touches the ground
+    foot_pos: np.ndarray = field(default=None)  # (N, n_foot_links, 3) m, world
+
+
+def check_step_args(n, spec, joint_targets, wheel_velocity_targets, wrench):
+    j, w = spec.num_joints, len(spec.wheel_joints)
+    jt = np.asarray(joint_targets, dtype=np.float64)
+    wv = np.asarray(wheel_velocity_targets, dtype=np.float64)
+    if jt.shape != (n, j):
+        raise ValueError(f"joint_targets shape {jt.shape}, expected {(n, j)}")
+    if wv.shape != (n, w):
+        raise ValueError(f"wheel_velocity_targets shape {wv.shape}, expected {(n, w)}")
+    if wrench is not None:
+        f, t = (np.asarray(a, dtype=np.float64) for a in wrench)
+        if f.shape != (n, 3) or t.shape != (n, 3):
+            raise ValueError(f"wrench arrays must be {(n, 3)}, got {f.shape} and {t.shape}")
+        wrench = (f, t)
+    return jt, wv, wrench
+
+
+def restitution_to_dampratio(e):
+    """MuJoCo has no restitution coefficient; bounciness comes from the contact damping
+    ratio. A linear spring-damper rebounding with restitution e has
+    zeta = -ln e / sqrt(pi^2 + ln^2 e), i.e. zeta < 0.36 over the paper's range e in
+    [0.3, 1], and such weakly damped soft contacts went unstable at dt = 0.005 (robots
+    tunnelling into the heightfield). So e in [0.3, 1] maps monotonically onto
+    zeta in [1.0, 0.5]: higher restitution, bouncier contact, stable integration."""
+    e = np.clip(np.asarray(e, dtype=np.float64), 0.3, 1.0)
+    return 1.0 - 0.5 * (e - 0.3) / 0.7
+
+
+class Actuators:
+    """Per-env gains and motor parameters, shared bookkeeping of both backends."""
+
+    def __init__(self, spec, num_envs):
+        self.spec = spec
+        n = num_envs
+        self.kp0, self.kd0 = spec.arr("kp"), spec.arr("kd")
+        self.kp = np.tile(self.kp0, (n, 1))
+        self.kd = np.tile(self.kd0, (n, 1))
+        self.strength = np.ones((n, 1))
+        self.effort = spec.arr("effort_limit")
+        self.vmax = spec.arr("velocity_limit")
+        self.wheel_mask = spec.wheel_mask
+        self.q_target = np.tile(spec.arr("default_joint_pos"), (n, 1))
+        self.v_target = np.zeros((n, spec.num_joints))
+        self.torque = np.zeros((n, spec.num_joints))
+
+    def set_targets(self, joint_targets, wheel_velocity_targets):
+        self.q_target[:] = joint_targets
+        self.v_target[:] = 0.0
+        self.v_target[:, self.spec.wheel_idx] = wheel_velocity_targets
+
+    def randomize(self, ids, params):
+        if "kp_scale" in params:
+            self.kp[ids] = self.kp0 * np.asarray(params["kp_scale"])[:, None]
+        if "kd_scale" in params:
+            self.kd[ids] = self.kd0 * np.asarray(params["kd_scale"])[:, None]
+        if "motor_strength" in params:
+            self.strength[ids, 0] = params["motor_strength"]
+
+
+def check_params(params, n_ids):
+    for k, v in params.items():
+        if k not in RANDOMIZABLE:
+            raise ValueError(f"unknown randomization parameter {k!r}; valid choices: {', '.join(RANDOMIZABLE)}")
+        shape = (n_ids,) + RANDOMIZABLE[k]
+        if np.shape(v) != shape:
+            raise ValueError(f"randomization {k!r} has shape {np.shape(v)}, expected {shape}")

@@ -1,0 +1,218 @@
+"""MuJoCo backend: one compiled model (robot + terrain), `mujoco.batch.Batch` with one
+simulation per environment, all cores as threads.
+
+Each policy step runs `substeps` physics steps one at a time so that the shared actuation
+function (backends/actuation.py) computes torques at physics rate from the current state;
+the base wrench is written to `xfrc_applied` (world frame, at the base CoM) every substep.
+Motor actuators take the torque as ctrl (gear 1, no ctrl clipping: the motor model clips).
+"""
+from __future__ import annotations
+
+import os
+
+import mujoco
+import numpy as np
+from mujoco import batch as mjb
+
+from .actuation import actuate
+from .base import (PHYSICS_DT, Actuators, RobotState, check_params, check_step_args,
+                   restitution_to_dampratio)
+
+ROBOT_CONTYPE, ROBOT_CONAFF = 2, 1     # robot geoms touch terrain, not each other
+TERRAIN_CONTYPE, TERRAIN_CONAFF = 1, 2
+TERRAIN_FRICTION = 0.1                 # MuJoCo takes the max of two geoms' friction:
+                                       # the robot's (randomized) value always wins
+CONTACT_TIMECONST = 0.02               # s, solref[0]
+TRUNK_FORCE_THRESHOLD = 1.0            # N of ground force that counts as touching
+
+
+def build_spec(robot_spec, terrain) -> mujoco.MjSpec:
+    """MjSpec of robot + terrain, from the robot's URDF."""
+    spec = mujoco.MjSpec.from_file(robot_spec.urdf_path)
+    spec.compiler.discardvisual = False
+    spec.option.timestep = PHYSICS_DT
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
+    spec.visual.global_.offwidth = 1280
+    spec.visual.global_.offheight = 720
+    base = spec.body(robot_spec.base_link)
+    if base is None:
+        raise ValueError(f"base link {robot_spec.base_link!r} not found in {robot_spec.urdf_path}")
+    base.add_freejoint(name="root")
+    for g in spec.geoms:
+        if g.contype or g.conaffinity:   # collision geom (URDF visuals come with 0/0)
+            g.contype, g.conaffinity = ROBOT_CONTYPE, ROBOT_CONAFF
+            g.friction = [1.0, 0.005, 0.0001]
+            g.solref = [CONTACT_TIMECONST, 1.0]
+            g.condim = 3
+    for jname, arm, damp, eff in zip(robot_spec.joint_names, robot_spec.armature,
+                                     robot_spec.damping, robot_spec.effort_limit):
+        j = spec.joint(jname)
+        if j is None:
+            raise ValueError(f"joint {jname!r} not found in {robot_spec.urdf_path}")
+        j.armature = arm
+        j.damping = [damp, 0.0, 0.0]
+        act = spec.add_actuator(name=f"motor_{jname}", target=jname,
+                                trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        act.gainprm[0] = 1.0
+        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+    # an accelerometer makes MuJoCo compute cfrc_ext (contact wrench per body) every step
+    site = base.add_site(name="imu")
+    spec.add_sensor(name="imu_acc", type=mujoco.mjtSensor.mjSENS_ACCELEROMETER,
+                    objtype=mujoco.mjtObj.mjOBJ_SITE, objname="imu")
+    # terrain
+    spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=512, height=512,
+                     rgb1=[0.35, 0.42, 0.48], rgb2=[0.28, 0.33, 0.38])
+    spec.add_material(name="ground", textures=["", "grid"], texrepeat=[1, 1], texuniform=True)
+    spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, width=256, height=256,
+                     rgb1=[0.6, 0.75, 0.9], rgb2=[0.95, 0.97, 1.0])
+    wb = spec.worldbody
+    wb.add_light(pos=[0, 0, 6], dir=[0, 0, -1], diffuse=[0.8, 0.8, 0.8], castshadow=False)
+    common = dict(contype=TERRAIN_CONTYPE, conaffinity=TERRAIN_CONAFF, material="ground",
+                  friction=[TERRAIN_FRICTION, 0.005, 0.0001], solmix=1e-6)
+    if terrain.is_flat:
+        sx, sy = terrain.size / 2
+        wb.add_geom(name="terrain", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[sx, sy, 0.1],
+                    pos=[*(terrain.origin + terrain.size / 2), 0.0], **common)
+    else:
+        h = terrain.heights
+        lo, hi = float(h.min()), float(h.max())
+        nx, ny = h.shape
+        sx, sy = terrain.size / 2
+        # hfield data is (nrow = y, ncol = x), normalized to [0, 1] of the elevation
+        data = ((h - lo) / (hi - lo)).T.ravel()
+        spec.add_hfield(name="terrain", nrow=ny, ncol=nx, size=[sx, sy, hi - lo, 0.5],
+                        userdata=data.tolist())
+        wb.add_geom(name="terrain", type=mujoco.mjtGeom.mjGEOM_HFIELD, hfieldname="terrain",
+                    pos=[*(terrain.origin + terrain.size / 2), lo], **common)
+    return spec
+
+
+class MujocoBackend:
+    name = "mujoco"
+
+    def __init__(self, robot_spec, terrain, num_envs, seed=0, nthread=0):
+        self.spec, self.terrain, self.num_envs = robot_spec, terrain, num_envs
+        self.model = build_spec(robot_spec, terrain).compile()
+        if not terrain.is_flat:   # MjSpec's hfield userdata fills hfield_data
+            pass
+        self.batch = mjb.Batch(self.model, num_envs, nthread=nthread, persistent=True)
+        m = self.model
+        self.total_mass = float(m.body_subtreemass[m.body(robot_spec.base_link).id])
+        jids = [m.joint(j).id for j in robot_spec.joint_names]
+        self.qadr = np.array([m.jnt_qposadr[j] for j in jids])
+        self.vadr = np.array([m.jnt_dofadr[j] for j in jids])
+        self.act_ids = np.array([m.actuator(f"motor_{j}").id for j in robot_spec.joint_names])
+        self.base_id = m.body(robot_spec.base_link).id
+        self.foot_ids = np.array([m.body(b).id for b in robot_spec.foot_links])
+        self.trunk_ids = np.array([m.body(b).id for b in robot_spec.trunk_links])
+        self.robot_geoms = np.flatnonzero(m.geom_contype == ROBOT_CONTYPE)
+        b = self.batch
+        self.qpos, self.qvel = b.bind("qpos"), b.bind("qvel")
+        self.ctrl, self.xfrc = b.bind("ctrl"), b.bind("xfrc_applied")
+        self.cfrc_ext, self.xpos = b.bind("cfrc_ext"), b.bind("xpos")
+        self.act = Actuators(robot_spec, num_envs)
+        self._renderers = {}
+        self.all_ids = np.arange(num_envs)
+        b.forward()
+
+    # -- protocol ---------------------------------------------------------------------
+    def reset(self, env_ids, base_pos, base_quat, joint_pos, base_lin_vel=None,
+              base_ang_vel=None, joint_vel=None):
+        ids = np.asarray(env_ids, dtype=np.int64)
+        n = len(ids)
+        if n == 0:
+            return
+        self.batch.reset(ids, stage=mujoco.mjtStage.mjSTAGE_NONE)
+        qpos = self.qpos[ids]
+        qpos[:, 0:3], qpos[:, 3:7] = base_pos, base_quat
+        qpos[:, self.qadr] = joint_pos
+        qvel = np.zeros((n, self.model.nv))
+        if base_lin_vel is not None:
+            qvel[:, 0:3] = base_lin_vel
+        if base_ang_vel is not None:
+            qvel[:, 3:6] = base_ang_vel
+        if joint_vel is not None:
+            qvel[:, self.vadr] = joint_vel
+        self.qpos[ids], self.qvel[ids] = qpos, qvel
+        self.act.torque[ids] = 0.0
+        self.batch.forward(ids)
+
+    def step(self, joint_targets, wheel_velocity_targets, wrench=None, substeps=4):
+        n = self.num_envs
+        jt, wv, wrench = check_step_args(n, self.spec, joint_targets, wheel_velocity_targets, wrench)
+        a = self.act
+        a.set_targets(jt, wv)
+        if wrench is None:
+            self.xfrc[:, self.base_id] = 0.0
+        else:
+            self.xfrc[:, self.base_id, 0:3] = wrench[0]
+            self.xfrc[:, self.base_id, 3:6] = wrench[1]
+        for _ in range(substeps):
+            tau = actuate(a.q_target, a.v_target, self.qpos[:, self.qadr], self.qvel[:, self.vadr],
+                          a.kp, a.kd, a.wheel_mask, a.effort, a.vmax, a.strength)
+            self.ctrl[:, self.act_ids] = tau
+            self.batch.step(nstep=1)
+        a.torque[:] = tau
+
+    def state(self) -> RobotState:
+        qpos, qvel = self.qpos, self.qvel
+        cf = self.cfrc_ext
+        trunk_f = cf[:, self.trunk_ids, 3:6].copy()
+        trunk_f[:, 0] -= self.xfrc[:, self.base_id, 0:3]   # cfrc_ext includes xfrc_applied
+        return RobotState(
+            base_pos=qpos[:, 0:3].copy(), base_quat=qpos[:, 3:7].copy(),
+            base_lin_vel=qvel[:, 0:3].copy(), base_ang_vel=qvel[:, 3:6].copy(),
+            joint_pos=qpos[:, self.qadr].copy(), joint_vel=qvel[:, self.vadr].copy(),
+            joint_torque=self.act.torque.copy(),
+            contact_forces=cf[:, self.foot_ids, 3:6].copy(),
+            trunk_contact=np.linalg.norm(trunk_f, axis=-1).max(-1) > TRUNK_FORCE_THRESHOLD,
+            foot_pos=self.xpos[:, self.foot_ids].copy(),
+        )
+
+    def randomize(self, env_ids, params):
+        ids = np.asarray(env_ids, dtype=np.int64)
+        check_params(params, len(ids))
+        b, g = self.batch, self.robot_geoms
+        if "friction" in params:
+            fr = b.expand("geom_friction")
+            fr[np.ix_(ids, g, [0])] = np.asarray(params["friction"])[:, None, None]
+        if "restitution" in params:
+            sr = b.expand("geom_solref")
+            sr[np.ix_(ids, g, [1])] = restitution_to_dampratio(params["restitution"])[:, None, None]
+        inertial = False
+        if "base_mass_offset" in params:
+            bm = b.expand("body_mass")
+            bm[ids, self.base_id] = self.model.body_mass[self.base_id] + np.asarray(params["base_mass_offset"])
+            inertial = True
+        if "base_com_offset" in params:
+            ip = b.expand("body_ipos")
+            ip[ids, self.base_id] = self.model.body_ipos[self.base_id] + np.asarray(params["base_com_offset"])
+            inertial = True
+        if inertial:
+            b.set_const(ids)
+        self.act.randomize(ids, params)
+
+    def render(self, env_id=0, width=640, height=480, camera=None):
+        os.environ.setdefault("MUJOCO_GL", "egl")
+        key = (width, height)
+        if key not in self._renderers:
+            self._renderers[key] = (mujoco.Renderer(self.model, height, width), mujoco.MjData(self.model))
+        r, data = self._renderers[key]
+        self.batch.get_data(env_id, data)
+        mujoco.mj_forward(self.model, data)
+        cam = mujoco.MjvCamera()
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        cam.lookat[:] = data.qpos[0:3]
+        cam.lookat[2] = max(cam.lookat[2], self.terrain.height_at(data.qpos[0], data.qpos[1]) + 0.3)
+        cam.distance, cam.azimuth, cam.elevation = (camera or {}).get("distance", 2.6), \
+            (camera or {}).get("azimuth", 120.0), (camera or {}).get("elevation", -18.0)
+        r.update_scene(data, cam)
+        return r.render().copy()
+
+    def close(self):
+        for r, _ in self._renderers.values():
+            r.close()
+        self._renderers.clear()

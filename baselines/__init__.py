@@ -1,0 +1,55 @@
+"""The compared methods as named presets: the same reward code and budget for all.
+
+Each method is a `Method(task overrides, learner overrides, learner class)`; variants only
+configure or subclass what `ftsr_bench` defines.
+
+| method               | what differs from `ftsr`                                          |
+|----------------------|-------------------------------------------------------------------|
+| `ftsr`               | force guidance (Eq. 4) + cost critics, stage-wise rewards, CTS    |
+| `force_curriculum`   | HoST's force curriculum replaces force guidance (no cost terms)   |
+| `no_force_guidance`  | Eq. 4 force applied, beta = 0 (no constraint)                     |
+| `force_0p02`         | beta = 0.02                                                       |
+| `no_swr`             | r^w only (no stage-wise rewards), h_cmd = h3                      |
+| `no_teacher_student` | proprioception-only actor-critic                                  |
+| `rma_teacher`        | all envs teachers (privileged upper bound)                        |
+| `host`               | HoST: reward-group critics, action rescaler + force curriculum    |
+| `no_force`           | plain PPO, no assistance                                          |
+| `walk_pretrain`      | r^w only from standing resets (the paper's warm start)            |
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from ftsr_bench.learn.ftsr import FTSR, TaskPPO
+
+
+@dataclass(frozen=True)
+class Method:
+    name: str
+    task: dict = field(default_factory=dict)
+    learner: dict = field(default_factory=dict)
+    learner_class: type = FTSR
+    eval_as_teacher: bool = False   # evaluate through the privileged encoder (rma_teacher)
+
+
+METHODS = {m.name: m for m in (
+    Method("ftsr"),
+    Method("force_curriculum", task={"assist": "curriculum"}, learner={"use_costs": False}),
+    Method("no_force_guidance", learner={"cost_beta": (0.0, 0.0)}),
+    Method("force_0p02", learner={"cost_beta": (0.02, 0.02)}),
+    Method("no_swr", task={"single_stage": 2}),
+    Method("no_teacher_student", task={"student_fraction": 0.0}, learner={"teacher_student": False}),
+    Method("rma_teacher", task={"student_fraction": 0.0}, eval_as_teacher=True),
+    Method("host", task={"assist": "curriculum", "relative_actions": True},
+           learner={"use_costs": False, "reward_groups": ("task", "regularization", "style"),
+                    "group_weights": (2.5, 0.1, 1.0)}, learner_class=TaskPPO),
+    Method("no_force", task={"assist": "none"}, learner={"use_costs": False}, learner_class=TaskPPO),
+    Method("walk_pretrain", task={"assist": "none", "standing_reset": True, "single_stage": 2},
+           learner={"use_costs": False}),
+)}
+
+
+def get(name: str) -> Method:
+    if name not in METHODS:
+        raise ValueError(f"unknown method {name!r}; valid choices: {', '.join(METHODS)}")
+    return METHODS[name]

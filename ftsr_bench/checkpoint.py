@@ -1,0 +1,83 @@
+"""Checkpoints: plain tensors and Python containers, saved atomically, loaded with
+`weights_only=True` (no pickle code execution), validated before use."""
+from __future__ import annotations
+
+import dataclasses
+import os
+from pathlib import Path
+
+import torch
+
+from .config import TaskConfig
+from .force import ForceCurriculumConfig, ForceGuidanceConfig
+from .learn.config import PPOConfig
+
+FORMAT = "ftsr-bench/1"
+
+
+class CheckpointError(ValueError):
+    pass
+
+
+def _plain(x):
+    if dataclasses.is_dataclass(x):
+        return {f.name: _plain(getattr(x, f.name)) for f in dataclasses.fields(x)}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    return x
+
+
+def _tuples(d, cls):
+    """Rebuild a frozen dataclass from plain values (lists back to tuples)."""
+    kw = {}
+    for f in dataclasses.fields(cls):
+        if f.name not in d:
+            continue
+        v = d[f.name]
+        if f.name == "force":
+            v = ForceGuidanceConfig(**v)
+        elif f.name == "curriculum":
+            v = ForceCurriculumConfig(**v)
+        elif isinstance(v, list):
+            v = tuple(v)
+        kw[f.name] = v
+    return cls(**kw)
+
+
+def save(path, method: str, task_cfg: TaskConfig, ppo_cfg: PPOConfig, learner_state: dict,
+         weights_only: bool = False, extra: dict | None = None):
+    d = {"format": FORMAT, "method": method, "task_config": _plain(task_cfg),
+         "ppo_config": _plain(ppo_cfg), "extra": extra or {}}
+    if weights_only:
+        d["state"] = {"policy": learner_state["policy"], "task": learner_state.get("task", {}),
+                      "iteration": learner_state["iteration"]}
+    else:
+        d["state"] = learner_state
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+    torch.save(d, tmp)
+    tmp.replace(path)
+
+
+def load(path):
+    """-> (dict, TaskConfig, PPOConfig). Raises CheckpointError with a one-line reason."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {str(path)!r} does not exist")
+    try:
+        d = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # noqa: BLE001 - any unpickling failure means the same to the user
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise CheckpointError(f"checkpoint {str(path)!r} is corrupt or not an ftsr-bench checkpoint "
+                              f"({first[:160]})") from None
+    if not isinstance(d, dict) or d.get("format") != FORMAT:
+        raise CheckpointError(f"checkpoint {str(path)!r} is not an ftsr-bench checkpoint "
+                              f"(format {d.get('format') if isinstance(d, dict) else type(d).__name__!r}, "
+                              f"expected {FORMAT!r})")
+    try:
+        task_cfg = _tuples(d["task_config"], TaskConfig)
+        ppo_cfg = _tuples(d["ppo_config"], PPOConfig)
+    except (KeyError, TypeError, ValueError) as e:
+        raise CheckpointError(f"checkpoint {str(path)!r} has an invalid configuration: {e}") from None
+    return d, task_cfg, ppo_cfg

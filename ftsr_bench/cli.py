@@ -1,0 +1,206 @@
+"""`ftsr-bench` command line. Bad input ends with a one-line error and exit code 2."""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+class UsageError(Exception):
+    pass
+
+
+def _range(name, lo, hi, typ=int):
+    def parse(s):
+        try:
+            v = typ(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} {s!r} is not a number; valid: {lo}..{hi}") from None
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"{name} {v} out of range; valid: {lo}..{hi}")
+        return v
+    return parse
+
+
+def _choice(name, choices):
+    def parse(s):
+        if s not in choices:
+            raise argparse.ArgumentTypeError(f"unknown {name} {s!r}; valid choices: {', '.join(choices)}")
+        return s
+    return parse
+
+
+class Parser(argparse.ArgumentParser):
+    def error(self, message):
+        # one line, exit code 2
+        sys.stderr.write(f"ftsr-bench: error: {message.splitlines()[0]}\n")
+        sys.exit(2)
+
+
+def build_parser():
+    from backends import BACKENDS
+    from robots import ROBOTS
+
+    from .config import POSES
+    from .terrain import TERRAIN_NAMES
+    import baselines
+
+    p = Parser(prog="ftsr-bench", description="Fall-recovery benchmark: FTSR and compared methods "
+                                                "on MuJoCo and PyBullet, on a CPU.")
+    sub = p.add_subparsers(dest="cmd", required=True, parser_class=Parser)
+    robot = dict(type=_choice("robot", ROBOTS), default="wheeled_biped")
+    backend = dict(type=_choice("backend", BACKENDS), default="mujoco")
+    terrain = dict(type=_choice("terrain", TERRAIN_NAMES), default="flat")
+
+    d = sub.add_parser("demo", help="the main job: evaluate shipped checkpoints, render, report")
+    d.add_argument("--out", default="runs/demo")
+    d.add_argument("--quick", action="store_true", help="smaller evaluation (for tests)")
+
+    t = sub.add_parser("train", help="train a method")
+    t.add_argument("--method", type=_choice("method", tuple(baselines.METHODS)), default="ftsr")
+    t.add_argument("--robot", **robot)
+    t.add_argument("--backend", **backend)
+    t.add_argument("--terrain", type=_choice("terrain", TERRAIN_NAMES), default="mixed")
+    t.add_argument("--num-envs", type=_range("num-envs", 1, 65536), default=512)
+    t.add_argument("--iterations", type=_range("iterations", 1, 1_000_000), default=800)
+    t.add_argument("--t-tag", type=_range("t-tag", 1, 1_000_000), default=None,
+                   help="iteration at which assistance ends (default 3/8 of --iterations)")
+    t.add_argument("--seed", type=_range("seed", 0, 2**31 - 1), default=0)
+    t.add_argument("--network", type=_choice("network", ("cpu", "paper")), default="cpu")
+    t.add_argument("--device", type=_choice("device", ("cpu", "cuda")), default="cpu")
+    t.add_argument("--out", default=None)
+    t.add_argument("--resume", action="store_true")
+    t.add_argument("--init-from", default=None)
+    t.add_argument("--checkpoint-every", type=_range("checkpoint-every", 1, 100000), default=25)
+    t.add_argument("--keep-every", type=_range("keep-every", 1, 100000), default=50)
+    t.add_argument("--no-progress", action="store_true")
+
+    e = sub.add_parser("eval", help="evaluate a checkpoint (no assist, all four poses)")
+    e.add_argument("--checkpoint", required=True)
+    e.add_argument("--backend", **backend)
+    e.add_argument("--terrain", **terrain)
+    e.add_argument("--episodes", type=_range("episodes", 1, 100000), default=200)
+    e.add_argument("--seed", type=_range("seed", 0, 2**31 - 1), default=12345)
+    e.add_argument("--pose", type=_choice("pose", POSES), default=None)
+    e.add_argument("--command", type=_range("command", -2.0, 2.0, float), default=None,
+                   help="moving variant: forward speed command (m/s) after standing")
+    e.add_argument("--num-envs", type=_range("num-envs", 1, 4096), default=200)
+    e.add_argument("--json", default=None)
+
+    r = sub.add_parser("render", help="render a recovery video (WebM)")
+    r.add_argument("--checkpoint", default=None)
+    r.add_argument("--backend", **backend)
+    r.add_argument("--robot", **robot)
+    r.add_argument("--terrain", **terrain)
+    r.add_argument("--pose", type=_choice("pose", POSES), default="back")
+    r.add_argument("--seconds", type=_range("seconds", 0.5, 60.0, float), default=5.0)
+    r.add_argument("--seed", type=_range("seed", 0, 2**31 - 1), default=0)
+    r.add_argument("--width", type=_range("width", 64, 1920), default=480)
+    r.add_argument("--height", type=_range("height", 64, 1080), default=360)
+    r.add_argument("--out", required=True)
+
+    b = sub.add_parser("bench-sim", help="simulator throughput: raw engine vs backend vs task")
+    b.add_argument("--backend", **backend)
+    b.add_argument("--robot", **robot)
+    b.add_argument("--terrain", **terrain)
+    b.add_argument("--num-envs", type=_range("num-envs", 1, 65536), default=256)
+    b.add_argument("--steps", type=_range("steps", 10, 100000), default=200)
+    b.add_argument("--json", default=None)
+
+    c = sub.add_parser("consistency", help="cross-backend consistency checks")
+    c.add_argument("--robot", **robot)
+    c.add_argument("--json", default=None)
+
+    x = sub.add_parser("export", help="export the student policy")
+    x.add_argument("--checkpoint", required=True)
+    x.add_argument("--format", type=_choice("format", ("onnx", "torchscript")), default="torchscript")
+    x.add_argument("--out", required=True)
+
+    cm = sub.add_parser("compare", help="methods x backends x terrains x seeds")
+    cm.add_argument("--methods", default="ftsr,no_force")
+    cm.add_argument("--backends", default="mujoco")
+    cm.add_argument("--terrains", default="flat")
+    cm.add_argument("--seeds", type=_range("seeds", 1, 100), default=1)
+    cm.add_argument("--iterations", type=_range("iterations", 1, 1_000_000), default=100)
+    cm.add_argument("--num-envs", type=_range("num-envs", 1, 65536), default=256)
+    cm.add_argument("--episodes", type=_range("episodes", 1, 100000), default=64)
+    cm.add_argument("--out", required=True)
+    return p
+
+
+def _write_json(path, obj):
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(obj, indent=1))
+    tmp.replace(path)
+
+
+def main(argv=None):
+    args = build_parser().parse_args(argv)
+    try:
+        return _dispatch(args)
+    except (ValueError, FileNotFoundError, RuntimeError) as e:
+        sys.stderr.write(f"ftsr-bench: error: {str(e).splitlines()[0] if str(e) else type(e).__name__}\n")
+        return 2
+
+
+def _dispatch(args):
+    import baselines
+    if args.cmd == "train":
+        from .train import configs_for, train
+        method = baselines.get(args.method)
+        task_cfg, ppo_cfg = configs_for(method, args.robot, args.backend, args.terrain, args.num_envs,
+                                        args.iterations, args.seed, args.network, args.device, args.t_tag)
+        out = args.out or f"runs/{args.method}_{args.robot}_{args.backend}_s{args.seed}"
+        train(method, task_cfg, ppo_cfg, args.iterations, Path(out), args.seed, args.resume, args.init_from,
+              args.checkpoint_every, args.keep_every, progress=not args.no_progress)
+        return 0
+    if args.cmd == "eval":
+        from .evaluate import evaluate_checkpoint
+        res = evaluate_checkpoint(args.checkpoint, args.backend, args.terrain, args.episodes, args.seed,
+                                  pose=args.pose, command=args.command, num_envs=args.num_envs)
+        print(json.dumps(res, indent=1))
+        if args.json:
+            _write_json(args.json, res)
+        return 0
+    if args.cmd == "bench-sim":
+        from .bench import bench_sim, format_table
+        res = bench_sim(args.backend, args.robot, args.num_envs, args.steps, args.terrain)
+        print(format_table(res))
+        if args.json:
+            _write_json(args.json, res)
+        return 0
+    if args.cmd == "render":
+        from .video import render_episode
+        path = render_episode(args.checkpoint, args.backend, args.pose, args.out, robot=args.robot,
+                              terrain=args.terrain, seconds=args.seconds, seed=args.seed,
+                              width=args.width, height=args.height)
+        print(f"wrote {path}")
+        return 0
+    if args.cmd == "demo":
+        from .demo import demo
+        return demo(Path(args.out), quick=args.quick)
+    if args.cmd == "consistency":
+        from .consistency import run_checks, format_report
+        res = run_checks(args.robot)
+        print(format_report(res))
+        if args.json:
+            _write_json(args.json, res)
+        return 0 if all(r["passed"] for r in res["checks"]) else 1
+    if args.cmd == "export":
+        from .export import export
+        print(f"wrote {export(args.checkpoint, args.format, args.out)}")
+        return 0
+    if args.cmd == "compare":
+        from .compare import compare
+        return compare(args)
+    raise UsageError(args.cmd)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

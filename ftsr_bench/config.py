@@ -1,0 +1,83 @@
+"""Typed, validated task configuration."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from backends import BACKENDS
+from robots import ROBOTS
+
+from .force import ForceCurriculumConfig, ForceGuidanceConfig
+from .terrain import TERRAIN_NAMES
+
+POSES = ("front", "back", "left", "right")
+ASSIST_MODES = ("guidance", "curriculum", "none")
+
+
+@dataclass(frozen=True)
+class DomainRandomization:
+    """The paper's DR table (applied at reset)."""
+    base_mass: tuple[float, float] = (-0.1, 1.2)       # kg added
+    com_x: tuple[float, float] = (-0.02, 0.02)         # m
+    com_y: tuple[float, float] = (-0.01, 0.01)
+    com_z: tuple[float, float] = (-0.02, 0.02)
+    friction: tuple[float, float] = (0.1, 1.7)
+    restitution: tuple[float, float] = (0.3, 1.0)
+    kp_kd_scale: tuple[float, float] = (0.95, 1.05)
+    motor_strength: tuple[float, float] = (0.85, 1.05)
+    joint_scale: tuple[float, float] = (0.5, 1.5)      # x default joint angle
+    euler_noise: float = 0.3                            # rad, U(-0.3, 0.3)
+    base_vel: float = 0.5                               # U(-0.5, 0.5) m/s and rad/s
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    robot: str = "wheeled_biped"
+    backend: str = "mujoco"
+    terrain: str = "flat"
+    num_envs: int = 64
+    seed: int = 0
+    episode_s: float = 20.0
+    unactuated_s: float = 0.6
+    idle_s: float = 10.0
+    pose: str | None = None              # None: uniform over POSES
+    student_fraction: float = 0.25       # last quarter of the envs are students
+    randomize: bool = True
+    assist: str = "guidance"             # guidance (Eq. 4) | curriculum (HoST) | none
+    force: ForceGuidanceConfig = field(default_factory=ForceGuidanceConfig)
+    curriculum: ForceCurriculumConfig = field(default_factory=ForceCurriculumConfig)
+    single_stage: int | None = None      # `no_swr`: only r^w (stage 2)
+    allow_stage_regression: bool = False
+    force_gate_mg: float = 0.35          # stage 1 -> 2 needs mean force < 0.35 m g
+    relative_actions: bool = False       # HoST: target = q + beta * scale * a
+    action_clip: float = 4.0
+    history: int = 5
+    commands: bool = True                # sample velocity commands in the walking stage
+    max_lin_cmd: float = 0.8
+    max_yaw_cmd: float = 0.5
+    standing_reset: bool = False         # `walk_pretrain`: start standing
+    fixed_command: tuple[float, float, float] | None = None  # eval: e.g. (0.8, 0, 0)
+    terrain_levels: int = 4
+
+    def __post_init__(self):
+        def bad(name, value, valid):
+            raise ValueError(f"{name} {value!r} is not valid; valid choices: {valid}")
+        if self.robot not in ROBOTS:
+            bad("robot", self.robot, ", ".join(ROBOTS))
+        if self.backend not in BACKENDS:
+            bad("backend", self.backend, ", ".join(BACKENDS))
+        if self.terrain not in TERRAIN_NAMES:
+            bad("terrain", self.terrain, ", ".join(TERRAIN_NAMES))
+        if self.pose is not None and self.pose not in POSES:
+            bad("pose", self.pose, ", ".join(POSES))
+        if self.assist not in ASSIST_MODES:
+            bad("assist", self.assist, ", ".join(ASSIST_MODES))
+        if not 1 <= self.num_envs <= 65536:
+            bad("num_envs", self.num_envs, "1..65536")
+        if not 0.0 <= self.student_fraction <= 1.0:
+            bad("student_fraction", self.student_fraction, "0..1")
+        if not 1.0 <= self.episode_s <= 600:
+            bad("episode_s", self.episode_s, "1..600")
+        if self.single_stage not in (None, 0, 1, 2):
+            bad("single_stage", self.single_stage, "None, 0, 1, 2")
+        if not 1 <= self.history <= 50:
+            bad("history", self.history, "1..50")

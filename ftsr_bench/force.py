@@ -1,0 +1,116 @@
+"""Assistance laws: FTSR's force guidance (paper Eq. 4) and HoST's force curriculum.
+
+Force guidance (Eq. 4), batched numpy:
+
+    k = max(0, 1 - exp(-mu (h_cmd - h)))           height factor, 0 at or above h_cmd
+    s = clip(1 - it / t_tag, 0, 1)                  time factor over training iterations
+    F = k s F_max e_z                               world frame, at the base CoM
+    T = k s T_max log(R_tag R^T)                    rotation vector, world frame
+
+R_tag is the upright orientation nearest to R (shortest arc taking the body z axis b_z onto
+world z), so log(R_tag R^T) = arccos(b_z . e_z) * unit(b_z x e_z): yaw is never assisted;
+exactly upside down uses the body y axis as rotation axis.
+
+Costs per step (the constrained-RL signals): C1 = |F| / F_max, C2 = |T| / T_max.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .rotations import body_y_axis, body_z_axis
+
+
+@dataclass(frozen=True)
+class ForceGuidanceConfig:
+    f_max: float = 400.0     # N (~1.47 m g for the wheeled biped)
+    mu: float = 8.0          # 1/m, height coefficient
+    t_max: float = 10.0      # N m / rad
+    t_tag: int = 3000        # iteration at which assistance ends
+
+    def __post_init__(self):
+        for name in ("f_max", "mu", "t_max"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"ForceGuidanceConfig.{name} = {getattr(self, name)} must be >= 0")
+        if self.t_tag < 1:
+            raise ValueError(f"ForceGuidanceConfig.t_tag = {self.t_tag} must be >= 1")
+
+
+def time_factor(iteration, t_tag):
+    return float(np.clip(1.0 - iteration / t_tag, 0.0, 1.0))
+
+
+def height_factor(height, h_cmd, mu):
+    return np.maximum(0.0, 1.0 - np.exp(-mu * (np.asarray(h_cmd) - np.asarray(height))))
+
+
+def upright_rotation_vector(quat):
+    """log(R_tag R^T): angle * axis taking the body z axis onto world z, (N, 3)."""
+    bz = body_z_axis(quat)
+    cos = np.clip(bz[:, 2], -1.0, 1.0)
+    angle = np.arccos(cos)
+    axis = np.cross(bz, np.array([0.0, 0.0, 1.0]))
+    norm = np.linalg.norm(axis, axis=-1, keepdims=True)
+    flip = norm[:, 0] < 1e-9
+    axis = np.where(norm > 1e-9, axis / np.maximum(norm, 1e-12), 0.0)
+    if np.any(flip):
+        upside = flip & (cos < 0)       # exactly upside down: rotate about the body y axis
+        axis[upside] = body_y_axis(quat[upside])
+    return angle[:, None] * axis
+
+
+def assist_wrench(height, h_cmd, quat, iteration, cfg: ForceGuidanceConfig):
+    """Eq. 4. height, h_cmd (N,); quat (N, 4) (w, x, y, z). Returns (force, torque), (N, 3) each."""
+    height = np.asarray(height, dtype=np.float64)
+    gain = height_factor(height, h_cmd, cfg.mu) * time_factor(iteration, cfg.t_tag)
+    force = np.zeros((len(height), 3))
+    force[:, 2] = gain * cfg.f_max
+    torque = (gain * cfg.t_max)[:, None] * upright_rotation_vector(np.asarray(quat, dtype=np.float64))
+    return force, torque
+
+
+def assist_costs(force, torque, cfg: ForceGuidanceConfig):
+    """C1 = |F| / F_max, C2 = |T| / T_max, (N, 2)."""
+    c1 = np.linalg.norm(force, axis=-1) / max(cfg.f_max, 1e-9)
+    c2 = np.linalg.norm(torque, axis=-1) / max(cfg.t_max, 1e-9)
+    return np.stack([c1, c2], -1)
+
+
+@dataclass(frozen=True)
+class ForceCurriculumConfig:
+    """HoST's force curriculum (REFERENCE.md): an upward force while nearly upright,
+    decreased at resets whenever the resetting envs stood up on average."""
+    f_start: float = 163.0        # N (HoST: 200 N on a 35 kg G1, ~0.6 m g; here 0.6 m g)
+    f_step: float = 20.0          # N removed per decay event
+    upright_gz: float = -0.8      # applied only while projected gravity z < this
+    success_height: float = 0.65  # m, mean final height of the resetting envs that triggers decay
+    rescale_start: float = 1.0    # HoST's action rescaler beta
+    rescale_step: float = 0.02
+    rescale_min: float = 0.25
+
+
+class ForceCurriculum:
+    """Stateful curriculum (its state is checkpointed by the learner)."""
+
+    def __init__(self, cfg: ForceCurriculumConfig):
+        self.cfg = cfg
+        self.force = cfg.f_start
+        self.rescale = cfg.rescale_start
+
+    def wrench(self, proj_gravity_z):
+        n = len(proj_gravity_z)
+        f = np.zeros((n, 3))
+        f[:, 2] = np.where(np.asarray(proj_gravity_z) < self.cfg.upright_gz, self.force, 0.0)
+        return f, np.zeros((n, 3))
+
+    def on_reset(self, final_heights):
+        if len(final_heights) and float(np.mean(final_heights)) > self.cfg.success_height:
+            self.force = max(0.0, self.force - self.cfg.f_step)
+            self.rescale = max(self.cfg.rescale_min, self.rescale - self.cfg.rescale_step)
+
+    def state_dict(self):
+        return {"force": self.force, "rescale": self.rescale}
+
+    def load_state_dict(self, d):
+        self.force, self.rescale = float(d["force"]), float(d["rescale"])

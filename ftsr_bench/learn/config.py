@@ -1,0 +1,61 @@
+"""Learner configuration: one frozen, validated dataclass; presets per method live in baselines/."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+NETWORK_PRESETS = {
+    "cpu": ((256, 128, 64), (128, 64)),       # actor/critic hidden, encoder hidden
+    "paper": ((512, 256, 128), (256, 128)),   # the paper's Table I
+}
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    # rollout
+    num_steps: int = 24                 # steps per env per iteration
+    gamma: float = 0.99
+    lam: float = 0.95
+    # update
+    epochs: int = 5
+    minibatches: int = 4
+    clip: float = 0.2
+    value_coef: float = 1.0
+    entropy_coef: float = 0.01
+    max_grad_norm: float = 1.0
+    learning_rate: float = 1e-3
+    adaptive_lr: bool = True            # rsl_rl's KL rule with the closed-form Gaussian KL
+    desired_kl: float = 0.01
+    lr_min: float = 1e-5
+    lr_max: float = 1e-2
+    # policy
+    network: str = "cpu"
+    init_std: float = 1.0
+    min_std: float = 0.05
+    normalize_obs: bool = True
+    # FTSR
+    cost_beta: tuple[float, ...] = (0.001, 0.001)   # one per constraint (C1 force, C2 torque)
+    use_costs: bool = True              # False: costs ignored (beta = 0), still logged
+    teacher_student: bool = True
+    latent_dim: int = 12
+    student_epochs: int = 5             # encoder MSE epochs after each PPO update
+    student_lr: float = 1e-3
+    reward_groups: tuple[str, ...] = () # HoST: one critic per reward group
+    group_weights: tuple[float, ...] = ()
+    device: str = "cpu"
+    torch_threads: int = 0              # 0: all cores
+
+    def __post_init__(self):
+        def check(cond, name, value, valid):
+            if not cond:
+                raise ValueError(f"PPOConfig.{name} = {value!r} is not valid; valid: {valid}")
+        check(self.network in NETWORK_PRESETS, "network", self.network, ", ".join(NETWORK_PRESETS))
+        check(1 <= self.num_steps <= 10000, "num_steps", self.num_steps, "1..10000")
+        check(0 < self.gamma < 1, "gamma", self.gamma, "(0, 1)")
+        check(0 <= self.lam <= 1, "lam", self.lam, "[0, 1]")
+        check(self.epochs >= 1 and self.minibatches >= 1, "epochs/minibatches",
+              (self.epochs, self.minibatches), ">= 1")
+        check(self.learning_rate > 0, "learning_rate", self.learning_rate, "> 0")
+        check(self.init_std > 0 and self.min_std > 0, "init_std/min_std", (self.init_std, self.min_std), "> 0")
+        check(len(self.group_weights) == len(self.reward_groups), "group_weights", self.group_weights,
+              "one weight per reward group")
+        check(self.device.split(":")[0] in ("cpu", "cuda"), "device", self.device, "cpu, cuda")

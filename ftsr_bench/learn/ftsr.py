@@ -1,0 +1,106 @@
+"""FTSR: PPO with one cost critic per constraint (C1 force, C2 torque) and the mixed
+advantage (DESIGN.md "Learners"):
+
+    A_bar = std(A_r) - sum_i beta_i (J_i + std(A_Ci) / (1 - gamma))
+
+J_i is the sample's discounted cost-to-go (the cost return). After t_tag the costs vanish
+and A_bar = std(A_r). Teacher/student routing and the student MSE epochs are in `PPO`.
+The learner also drives the task's training hooks: the stage decision after each rollout
+and the iteration counter of the force schedule.
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from ..rewards import REWARD_GROUPS
+from .ppo import PPO, standardize
+
+
+class TaskPPO(PPO):
+    """PPO on the fall-recovery task: logs every reward term, drives stage and force schedule."""
+
+    def __init__(self, vec_env, cfg, seed=0):
+        self.task = vec_env.task
+        super().__init__(vec_env, cfg, seed)
+        self._reset_logs()
+
+    def _reset_logs(self):
+        self._term_sums = {}
+        self._cost_sum = np.zeros(2)
+        self._n_steps = 0
+        self._height_sum = 0.0
+        self._succ_sum = 0.0
+        self._ep_heights = []
+
+    def _rewards(self, reward, info):
+        if not self.cfg.reward_groups:
+            return self._t(reward).view(-1, 1)
+        terms = info["terms"]
+        return self._t(np.stack([sum(terms[t] for t in REWARD_GROUPS[g] if t in terms)
+                                 for g in self.cfg.reward_groups], -1))
+
+    def _on_step(self, info):
+        for k, v in info["terms"].items():
+            self._term_sums[k] = self._term_sums.get(k, 0.0) + float(v.mean())
+        self._cost_sum += info["costs"].mean(0)
+        self._height_sum += float(info["height"].mean())
+        self._succ_sum += float((info["height"] > self.task.spec.success_height).mean())
+        self._n_steps += 1
+
+    def _on_episode_end(self, info, ids):
+        self._ep_heights.extend(info["final_height"].tolist())
+
+    def iterate(self):
+        self.task.iteration = self.iteration    # force schedule s = clip(1 - it / t_tag)
+        stats = super().iterate()
+        rollout = self.task.end_rollout(self.iteration)
+        n = max(self._n_steps, 1)
+        stats.update({f"reward/{k}": v / n for k, v in self._term_sums.items()})
+        stats.update({"cost/force": self._cost_sum[0] / n, "cost/torque": self._cost_sum[1] / n,
+                      "height/mean": self._height_sum / n, "success_proxy": self._succ_sum / n,
+                      "force/mean_N": rollout["mean_force"], "stage": rollout["stage"],
+                      "frac_above_h1": rollout["frac_above_h1"], "frac_above_h2": rollout["frac_above_h2"],
+                      "force/scale": float(np.clip(1 - self.iteration / self.task.cfg.force.t_tag, 0, 1))
+                      if self.task.cfg.assist == "guidance" else 0.0})
+        if self.task.curriculum is not None:
+            stats["force/curriculum_N"] = self.task.curriculum.force
+            stats["force/rescale"] = self.task.curriculum.rescale
+        self._reset_logs()
+        return stats
+
+    def state_dict(self):
+        d = super().state_dict()
+        d["task"] = self.task.state_dict()
+        return d
+
+    def load_state_dict(self, d, weights_only_policy=False):
+        super().load_state_dict(d, weights_only_policy)
+        if not weights_only_policy:
+            self.task.load_state_dict(d["task"])
+
+
+class FTSR(TaskPPO):
+    def _num_costs(self, info):
+        return 2 if self.cfg.use_costs and any(self.cfg.cost_beta) else 0
+
+    def _costs(self, info):
+        return self._t(info["costs"]) if self.num_costs else None
+
+    def combine_advantages(self, b):
+        a = super().combine_advantages(b)
+        if not self.num_costs:
+            return a
+        g = self.cfg.gamma
+        for i, beta in enumerate(self.cfg.cost_beta):
+            adv_c = b["adv_c"][..., i]
+            if beta == 0 or float(b["costs"][..., i].abs().max()) == 0.0:
+                continue   # assistance over: the cost term vanishes
+            a = a - beta * (b["ret_c"][..., i] + standardize(adv_c) / (1 - g))
+        return a
+
+    def _iteration_stats(self, b):
+        return {"adv/mean": float(b["advantages"].mean()), "adv/std": float(b["advantages"].std())}
+
+
+__all__ = ["TaskPPO", "FTSR", "torch"]

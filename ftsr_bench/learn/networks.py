@@ -1,0 +1,141 @@
+"""Networks: MLPs, the Gaussian policy head, the teacher/student actor-critic."""
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+
+def mlp(inp: int, hidden, out: int) -> nn.Sequential:
+    layers, d = [], inp
+    for h in hidden:
+        layers += [nn.Linear(d, h), nn.ELU()]
+        d = h
+    layers.append(nn.Linear(d, out))
+    return nn.Sequential(*layers)
+
+
+class Normalizer(nn.Module):
+    """Empirical mean/variance normalization (running, count-weighted; Chan's update)."""
+
+    def __init__(self, dim: int, eps: float = 1e-2, clip: float = 5.0):
+        super().__init__()
+        self.register_buffer("mean", torch.zeros(dim))
+        self.register_buffer("var", torch.ones(dim))
+        self.register_buffer("count", torch.zeros((), dtype=torch.float64))
+        self.eps, self.clip = eps, clip
+
+    @torch.no_grad()
+    def update(self, x: torch.Tensor):
+        n = x.shape[0]
+        if n == 0:
+            return
+        m, v = x.mean(0), x.var(0, unbiased=False)
+        tot = self.count + n
+        delta = m - self.mean
+        w = float(n / tot)
+        self.mean += delta * w
+        self.var = self.var * (1 - w) + v * w + delta ** 2 * w * (1 - w)
+        self.count = tot
+
+    def forward(self, x):
+        return torch.clamp((x - self.mean) / torch.sqrt(self.var + self.eps), -self.clip, self.clip)
+
+
+class ActorCritic(nn.Module):
+    """Actor on [z, o_t]; critics on [z detached, s_t, o_t]; z from the teacher encoder E_t
+    (x_t) for teacher envs and the student encoder E_s (history) for student envs, routed by
+    each sample's env-group flag `is_student`.
+
+    Without teacher-student the actor sees o_t only and the critics o_t (+ s_t if given).
+    `num_values` critics share inputs: reward critic(s) first, then one per cost."""
+
+    def __init__(self, dims: dict, action_dim: int, hidden, enc_hidden, num_values: int,
+                 teacher_student: bool, latent_dim: int, init_std: float, min_std: float,
+                 normalize: bool):
+        super().__init__()
+        self.ts = teacher_student and "teacher" in dims
+        self.has_critic_obs = "critic" in dims
+        self.latent = latent_dim if self.ts else 0
+        self.norm = nn.ModuleDict({k: (Normalizer(d) if normalize else nn.Identity())
+                                   for k, d in dims.items() if k != "history"})
+        self.normalize = normalize
+        self.history_len = dims.get("history", 0) // dims["policy"] if "history" in dims else 0
+        if self.ts:
+            self.teacher_encoder = mlp(dims["teacher"], enc_hidden, latent_dim)
+            self.student_encoder = mlp(dims["history"], enc_hidden, latent_dim)
+        self.actor = mlp(self.latent + dims["policy"], hidden, action_dim)
+        critic_in = self.latent + dims["policy"] + (dims["critic"] if self.has_critic_obs else 0)
+        self.critics = nn.ModuleList([mlp(critic_in, hidden, 1) for _ in range(num_values)])
+        self.log_std = nn.Parameter(torch.full((action_dim,), float(init_std)).log())
+        self.min_log_std = float(torch.tensor(min_std).log())
+
+    # -- inputs ---------------------------------------------------------------------------
+    def update_normalizers(self, obs: dict):
+        if not self.normalize:
+            return
+        for k, m in self.norm.items():
+            m.update(obs[k])
+
+    def _n(self, obs, k):
+        return self.norm[k](obs[k])
+
+    def _history(self, obs):
+        h = obs["history"]
+        if not self.normalize:
+            return h
+        n = h.shape[0]
+        return self.norm["policy"](h.view(n, self.history_len, -1)).view(n, -1)
+
+    def latents(self, obs):
+        """(z routed by group, z_teacher, z_student)."""
+        z_t = self.teacher_encoder(self._n(obs, "teacher"))
+        z_s = self.student_encoder(self._history(obs))
+        student = obs["is_student"].unsqueeze(-1)
+        # students act on their own latent, detached from the RL loss (E_s learns by MSE only)
+        z = torch.where(student, z_s.detach(), z_t)
+        return z, z_t, z_s
+
+    def actor_input(self, obs):
+        o = self._n(obs, "policy")
+        if not self.ts:
+            return o, None
+        z, _, _ = self.latents(obs)
+        return torch.cat([z, o], -1), z
+
+    def std(self):
+        return torch.exp(torch.clamp(self.log_std, min=self.min_log_std, max=2.0))
+
+    def forward(self, obs):
+        """Action mean, std, values (N, num_values)."""
+        a_in, z = self.actor_input(obs)
+        mean = self.actor(a_in)
+        parts = [] if z is None else [z.detach()]
+        if self.has_critic_obs:
+            parts.append(self._n(obs, "critic"))
+        parts.append(self._n(obs, "policy"))
+        c_in = torch.cat(parts, -1)
+        values = torch.cat([c(c_in) for c in self.critics], -1)
+        return mean, self.std().expand_as(mean), values
+
+    def values(self, obs):
+        return self.forward(obs)[2]
+
+    def act_student(self, policy_obs, history):
+        """Deployable policy: proprioception + history only (the student path)."""
+        o = self.norm["policy"](policy_obs) if self.normalize else policy_obs
+        if not self.ts:
+            return self.actor(o)
+        n = history.shape[0]
+        h = self.norm["policy"](history.view(n, self.history_len, -1)).view(n, -1) if self.normalize else history
+        return self.actor(torch.cat([self.student_encoder(h), o], -1))
+
+
+class StudentPolicy(nn.Module):
+    """Export wrapper: (o_t, history) -> action mean."""
+
+    def __init__(self, ac: ActorCritic):
+        super().__init__()
+        self.ac = ac
+
+    def forward(self, policy_obs, history):
+        return self.ac.act_student(policy_obs, history)

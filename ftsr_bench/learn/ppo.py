@@ -1,0 +1,313 @@
+"""PPO on any Gymnasium `VectorEnv` with Box spaces (rsl_rl's details), with the hooks FTSR
+and its variants override.
+
+One iteration (math in one place):
+  rollout of T steps per env -> values V_k for every critic k (reward critics, cost critics)
+  time-out bootstrapping:      r_t += gamma V_k(s_final) where the episode was truncated
+  GAE per critic:              d_t = r_t + gamma V(s_{t+1}) (1 - done_t) - V(s_t)
+                               A_t = d_t + gamma lam (1 - done_t) A_{t+1};  R_t = A_t + V(s_t)
+  advantage (hook):            A = sum_g w_g std(A_g)   (std: standardized over the buffer)
+  clipped surrogate:           L_pi = -E[min(rho A, clip(rho, 1 - eps, 1 + eps) A)]
+  clipped value loss:          L_V = E[max((V - R)^2, (V_old + clip(V - V_old, -eps, eps) - R)^2)]
+  loss:                        L_pi + c_V sum_k L_V,k - c_H H[pi]
+  adaptive learning rate:      closed-form Gaussian KL; KL > 2 kl* -> lr / 1.5, KL < kl*/2 -> lr * 1.5
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict
+
+import numpy as np
+import torch
+
+from .config import NETWORK_PRESETS, PPOConfig
+from .networks import ActorCritic
+
+
+def gae(rewards, values, next_values, dones, gamma, lam):
+    """rewards, values, next_values, dones: (T, N). Returns advantages, returns (T, N).
+    next_values[t] is V(s_{t+1}) of the same env (ignored where done)."""
+    T = rewards.shape[0]
+    adv = torch.zeros_like(rewards)
+    last = torch.zeros_like(rewards[0])
+    for t in reversed(range(T)):
+        nonterm = 1.0 - dones[t]
+        delta = rewards[t] + gamma * next_values[t] * nonterm - values[t]
+        last = delta + gamma * lam * nonterm * last
+        adv[t] = last
+    return adv, adv + values
+
+
+def standardize(x, eps=1e-8):
+    return (x - x.mean()) / (x.std() + eps)
+
+
+class PPO:
+    """`PPO(vec_env, PPOConfig())`, `.learn(total_env_steps)`, `.act(obs)`."""
+
+    def __init__(self, vec_env, cfg: PPOConfig = PPOConfig(), seed: int = 0):
+        self.env, self.cfg = vec_env, cfg
+        if cfg.torch_threads:
+            torch.set_num_threads(cfg.torch_threads)
+        self.device = torch.device(cfg.device)
+        torch.manual_seed(seed)
+        self.num_envs = vec_env.num_envs
+        act_space = vec_env.single_action_space
+        self.action_dim = int(np.prod(act_space.shape))
+        self.act_low = torch.as_tensor(act_space.low, dtype=torch.float32)
+        self.act_high = torch.as_tensor(act_space.high, dtype=torch.float32)
+        obs, info = vec_env.reset(seed=seed)
+        self.obs = self._groups(obs, info)
+        self.dims = {k: v.shape[1] for k, v in self.obs.items() if k != "is_student"}
+        self.num_reward_heads = max(1, len(cfg.reward_groups))
+        self.num_costs = self._num_costs(info)
+        hidden, enc_hidden = NETWORK_PRESETS[cfg.network]
+        self.policy = ActorCritic(self.dims, self.action_dim, hidden, enc_hidden,
+                                  self.num_reward_heads + self.num_costs, cfg.teacher_student,
+                                  cfg.latent_dim, cfg.init_std, cfg.min_std, cfg.normalize_obs).to(self.device)
+        student = set(self.policy.student_encoder.parameters()) if self.policy.ts else set()
+        self.optimizer = torch.optim.Adam([p for p in self.policy.parameters() if p not in student],
+                                          lr=cfg.learning_rate)
+        self.student_optimizer = (torch.optim.Adam(list(student), lr=cfg.student_lr) if student else None)
+        self.lr = cfg.learning_rate
+        self.iteration = 0
+        self.total_steps = 0
+        self.np_rng = np.random.default_rng(seed)
+
+    # -- env adapter (the one numpy -> torch conversion point) -----------------------------
+    def _t(self, x):
+        return torch.as_tensor(np.asarray(x), dtype=torch.float32, device=self.device)
+
+    def _groups(self, obs, info):
+        if isinstance(info, dict) and "groups" in info:
+            g = {k: self._t(v) for k, v in info["groups"].items()}
+            g["is_student"] = torch.as_tensor(info["is_student"], device=self.device)
+        else:
+            g = {"policy": self._t(obs).view(self.num_envs, -1),
+                 "is_student": torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)}
+        return g
+
+    def _num_costs(self, info):
+        return 0
+
+    def _costs(self, info):
+        return None
+
+    def _rewards(self, reward, info):
+        """(N, num_reward_heads) rewards."""
+        return self._t(reward).view(-1, 1)
+
+    def _final_groups(self, info, ids):
+        if "final_obs_groups" in info:
+            g = {k: self._t(v) for k, v in info["final_obs_groups"].items()}
+        else:
+            fo = info["final_obs"]
+            fo = np.stack([fo[i] for i in ids]) if fo.dtype == object else fo[ids]
+            g = {"policy": self._t(fo).view(len(ids), -1)}
+        g["is_student"] = self.obs["is_student"][torch.as_tensor(ids)]
+        return g
+
+    # -- acting -----------------------------------------------------------------------------
+    @torch.no_grad()
+    def act(self, obs, deterministic: bool = True, info=None):
+        """Actions (numpy) for a batch of observations (Box obs, or the task's groups in info)."""
+        g = self._groups(obs, info if info is not None else {})
+        mean, std, _ = self.policy(g)
+        a = mean if deterministic else mean + std * torch.randn_like(mean)
+        return a.cpu().numpy()
+
+    def _env_action(self, a):
+        return torch.clamp(a, self.act_low, self.act_high).cpu().numpy()
+
+    # -- rollout ------------------------------------------------------------------------------
+    @torch.no_grad()
+    def collect(self):
+        cfg, T, N = self.cfg, self.cfg.num_steps, self.num_envs
+        buf = {"obs": [], "actions": [], "logp": [], "mean": [], "std": [], "values": [],
+               "rewards": [], "costs": [], "dones": [], "next_values": []}
+        self.ep_infos = []
+        for t in range(T):
+            obs = self.obs
+            self.policy.update_normalizers(obs)
+            mean, std, values = self.policy(obs)
+            a = mean + std * torch.randn_like(mean)
+            logp = torch.distributions.Normal(mean, std).log_prob(a).sum(-1)
+            nobs, reward, term, trunc, info = self.env.step(self._env_action(a))
+            r = self._rewards(reward, info)
+            c = self._costs(info)
+            nxt = self._groups(nobs, info)
+            done = np.logical_or(term, trunc)
+            ids = np.flatnonzero(done)
+            if len(ids):
+                # values of the true final states: bootstrap truncated episodes (time-outs)
+                final_v = self.policy.values(self._final_groups(info, ids))
+                trunc_t = self._t(np.asarray(trunc)[ids]).unsqueeze(-1)
+                k = self.num_reward_heads
+                r[ids] += cfg.gamma * final_v[:, :k] * trunc_t
+                if c is not None:
+                    c[ids] += cfg.gamma * final_v[:, k:] * trunc_t
+                self._on_episode_end(info, ids)
+            for key, v in (("obs", obs), ("actions", a), ("logp", logp), ("mean", mean), ("std", std),
+                           ("values", values), ("rewards", r), ("costs", c),
+                           ("dones", self._t(done))):
+                buf[key].append(v)
+            self.obs = nxt
+            self._on_step(info)
+        # V(s_{t+1}) is the next row's value (where not done: a done row's next value is unused);
+        # only the state after the last step needs its own critic pass.
+        buf["next_values"] = buf["values"][1:] + [self.policy.values(self.obs)]
+        self.total_steps += T * N
+        out = {k: (torch.stack(v) if k != "obs" and v[0] is not None else v) for k, v in buf.items()}
+        out["obs"] = {k: torch.stack([o[k] for o in buf["obs"]]) for k in buf["obs"][0]}
+        return out
+
+    def _on_step(self, info):
+        pass
+
+    def _on_episode_end(self, info, ids):
+        pass
+
+    # -- advantages (hook) --------------------------------------------------------------------
+    def compute_advantages(self, b):
+        cfg, k = self.cfg, self.num_reward_heads
+        v, nv, d = b["values"], b["next_values"], b["dones"]
+        adv_r, ret_r = zip(*[gae(b["rewards"][..., i], v[..., i], nv[..., i], d, cfg.gamma, cfg.lam)
+                             for i in range(k)])
+        b["adv_r"], b["ret_r"] = torch.stack(adv_r, -1), torch.stack(ret_r, -1)
+        if self.num_costs:
+            adv_c, ret_c = zip(*[gae(b["costs"][..., i], v[..., k + i], nv[..., k + i], d, cfg.gamma, cfg.lam)
+                                 for i in range(self.num_costs)])
+            b["adv_c"], b["ret_c"] = torch.stack(adv_c, -1), torch.stack(ret_c, -1)
+            b["returns"] = torch.cat([b["ret_r"], b["ret_c"]], -1)
+        else:
+            b["returns"] = b["ret_r"]
+        b["advantages"] = self.combine_advantages(b)
+
+    def combine_advantages(self, b):
+        """A = sum_g w_g std(A_g); one reward critic: A = std(A_r)."""
+        w = self.cfg.group_weights or (1.0,)
+        return sum(wi * standardize(b["adv_r"][..., i]) for i, wi in enumerate(w))
+
+    # -- update ---------------------------------------------------------------------------------
+    def update(self, b):
+        cfg = self.cfg
+        T, N = b["dones"].shape
+        M = T * N
+        flat = lambda x: x.reshape(M, *x.shape[2:])  # noqa: E731
+        obs = {k: flat(v) for k, v in b["obs"].items()}
+        actions, old_logp = flat(b["actions"]), flat(b["logp"])
+        old_mean, old_std = flat(b["mean"]), flat(b["std"])
+        old_values, returns, adv = flat(b["values"]), flat(b["returns"]), flat(b["advantages"])
+        mb = M // cfg.minibatches
+        stats = {"loss/surrogate": 0.0, "loss/value": 0.0, "loss/entropy": 0.0, "kl": 0.0}
+        n_up = 0
+        for _ in range(cfg.epochs):
+            perm = torch.randperm(M, device=self.device)
+            for i in range(cfg.minibatches):
+                idx = perm[i * mb:(i + 1) * mb]
+                o = {k: v[idx] for k, v in obs.items()}     # env-group flag travels with its row
+                mean, std, values = self.policy(o)
+                dist = torch.distributions.Normal(mean, std)
+                logp = dist.log_prob(actions[idx]).sum(-1)
+                entropy = dist.entropy().sum(-1).mean()
+                with torch.no_grad():   # closed-form KL(old || new) of diagonal Gaussians
+                    om, os_ = old_mean[idx], old_std[idx]
+                    kl = (torch.log(std / os_) + (os_ ** 2 + (om - mean) ** 2) / (2 * std ** 2) - 0.5).sum(-1).mean()
+                    if cfg.adaptive_lr:
+                        if kl > 2 * cfg.desired_kl:
+                            self.lr = max(cfg.lr_min, self.lr / 1.5)
+                        elif kl < cfg.desired_kl / 2:
+                            self.lr = min(cfg.lr_max, self.lr * 1.5)
+                        for g in self.optimizer.param_groups:
+                            g["lr"] = self.lr
+                ratio = torch.exp(logp - old_logp[idx])
+                a = adv[idx]
+                surrogate = -torch.min(ratio * a, torch.clamp(ratio, 1 - cfg.clip, 1 + cfg.clip) * a).mean()
+                ov, ret = old_values[idx], returns[idx]
+                v_clip = ov + torch.clamp(values - ov, -cfg.clip, cfg.clip)
+                value_loss = torch.max((values - ret) ** 2, (v_clip - ret) ** 2).mean(0).sum()
+                loss = surrogate + cfg.value_coef * value_loss - cfg.entropy_coef * entropy
+                self.optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(self.policy.parameters(), cfg.max_grad_norm)
+                self.optimizer.step()
+                stats["loss/surrogate"] += surrogate.item()
+                stats["loss/value"] += value_loss.item()
+                stats["loss/entropy"] += entropy.item()
+                stats["kl"] += kl.item()
+                n_up += 1
+        stats = {k: v / n_up for k, v in stats.items()}
+        stats.update(self.update_student(obs))
+        stats["learning_rate"] = self.lr
+        stats["policy_std"] = float(self.policy.std().mean().detach())
+        return stats
+
+    def update_student(self, obs):
+        """Algorithm 1's last step: E_s regresses the detached teacher latent, all samples."""
+        if self.student_optimizer is None:
+            return {}
+        cfg, M = self.cfg, obs["policy"].shape[0]
+        mb = M // cfg.minibatches
+        total, n = 0.0, 0
+        for _ in range(cfg.student_epochs):
+            perm = torch.randperm(M, device=self.device)
+            for i in range(cfg.minibatches):
+                idx = perm[i * mb:(i + 1) * mb]
+                o = {k: v[idx] for k, v in obs.items()}
+                with torch.no_grad():
+                    z_t = self.policy.teacher_encoder(self.policy._n(o, "teacher"))
+                z_s = self.policy.student_encoder(self.policy._history(o))
+                loss = ((z_s - z_t) ** 2).mean()
+                self.student_optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                self.student_optimizer.step()
+                total += loss.item()
+                n += 1
+        return {"loss/student_mse": total / n}
+
+    # -- loop ---------------------------------------------------------------------------------
+    def iterate(self):
+        t0 = time.time()
+        b = self.collect()
+        t1 = time.time()
+        self.compute_advantages(b)
+        stats = self.update(b)
+        t2 = time.time()
+        self.iteration += 1
+        stats.update(self._iteration_stats(b))
+        stats.update({"time/collection": t1 - t0, "time/update": t2 - t1,
+                      "steps_per_s": b["dones"].numel() / (t2 - t0), "total_steps": self.total_steps,
+                      "reward/mean_step": float(b["rewards"].sum(-1).mean())})
+        return stats
+
+    def _iteration_stats(self, b):
+        return {}
+
+    def learn(self, total_env_steps: int, callback=None):
+        per_iter = self.cfg.num_steps * self.num_envs
+        for _ in range(math.ceil(total_env_steps / per_iter)):
+            stats = self.iterate()
+            if callback is not None:
+                callback(self, stats)
+        return self
+
+    # -- checkpoints -------------------------------------------------------------------------
+    def state_dict(self):
+        return {"policy": self.policy.state_dict(), "optimizer": self.optimizer.state_dict(),
+                "student_optimizer": self.student_optimizer.state_dict() if self.student_optimizer else None,
+                "lr": self.lr, "iteration": self.iteration, "total_steps": self.total_steps,
+                "ppo_config": asdict(self.cfg), "torch_rng": torch.get_rng_state()}
+
+    def load_state_dict(self, d, weights_only_policy: bool = False):
+        self.policy.load_state_dict(d["policy"])
+        if weights_only_policy:
+            return
+        self.optimizer.load_state_dict(d["optimizer"])
+        if self.student_optimizer is not None and d.get("student_optimizer"):
+            self.student_optimizer.load_state_dict(d["student_optimizer"])
+        self.lr = float(d["lr"])
+        for g in self.optimizer.param_groups:
+            g["lr"] = self.lr
+        self.iteration, self.total_steps = int(d["iteration"]), int(d["total_steps"])
+        torch.set_rng_state(d["torch_rng"])

@@ -1,0 +1,357 @@
+"""The fall-recovery task, vectorized over a backend: policy 50 Hz, physics 200 Hz.
+
+Observation groups (wheeled biped sizes; J joints, L leg joints, F feet):
+
+`o_t` policy observation (31 = 3 + 3 + 3 + L + J + J):
+| slots    | content                                  | scale | units      |
+|----------|------------------------------------------|-------|------------|
+| 0:3      | base angular velocity, body frame        | 0.25  | rad/s      |
+| 3:6      | projected gravity, body frame            | 1     | unit       |
+| 6:9      | command vx, vy, yaw rate                 | 2,2,0.25 | m/s, rad/s |
+| 9:9+L    | leg joint positions minus default        | 1     | rad        |
+| +J       | joint velocities (legs and wheels)       | 0.05  | rad/s      |
+| +J       | previous action                          | 1     | -          |
+(The paper's 34 carries 3 zero slots for linear velocity; they are omitted here.)
+
+`x_t` teacher (privileged) input (26 = 3F + 1 + 13 + 6):
+| slots  | content                                         | scale  | units |
+|--------|-------------------------------------------------|--------|-------|
+| 0:3F   | wheel/foot contact forces, world                | 0.01   | N     |
+| +1     | base height above ground                        | 1      | m     |
+| +3     | base position relative to the spawn point       | 1      | m     |
+| +4     | base quaternion (w, x, y, z)                    | 1      | -     |
+| +3     | base linear velocity, world                     | 1      | m/s   |
+| +3     | base angular velocity, body                     | 0.25   | rad/s |
+| +3     | applied assist force / F_max                    | 1      | -     |
+| +3     | applied assist torque / T_max                   | 1      | -     |
+
+`s_t` critic state (191 = 187 + 1 + 3): base z minus the ground height at 17 x 11 points
+(x in [-0.8, 0.8], y in [-0.5, 0.5], 0.1 m, base-yaw frame; clipped to [-1, 1.5] m), base
+height (m), true base linear velocity in the body frame (m/s).
+
+Student input: the last H = 5 `o_t`, oldest first, zeroed at reset, one frame per step.
+
+Actions (J): legs q* = q0 + scale * a (or q + beta * scale * a with relative actions), wheels
+v* = scale * a (|a| = 1 ~ 10 rad/s ~ 0.9 m/s); clipped to +-action_clip.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+import backends
+import robots
+
+from .config import POSES, TaskConfig
+from .force import ForceCurriculum, assist_costs, assist_wrench
+from .rewards import RewardInputs, RewardTable, StageSchedule
+from .rotations import (projected_gravity, quat_from_euler, quat_mul, quat_rotate,
+                        quat_rotate_inverse, yaw_of)
+from .terrain import Terrain
+
+POLICY_DT = 0.02
+DECIMATION = 4
+POSE_EULER = {"front": (0.0, np.pi / 2), "back": (0.0, -np.pi / 2),
+              "left": (-np.pi / 2, 0.0), "right": (np.pi / 2, 0.0)}   # (roll, pitch)
+GRID_X = np.linspace(-0.8, 0.8, 17)
+GRID_Y = np.linspace(-0.5, 0.5, 11)
+CONTACT_THRESHOLD = 1.0  # N
+
+
+class FallRecoveryTask:
+    """Batched numpy task. `step(actions)` -> (obs dict, reward, terminated, truncated, info)."""
+
+    def __init__(self, cfg: TaskConfig, backend=None):
+        self.cfg = cfg
+        self.spec = robots.get(cfg.robot)
+        self.terrain = Terrain.make(cfg.terrain, levels=cfg.terrain_levels, seed=cfg.seed)
+        n = self.num_envs = cfg.num_envs
+        self.backend = backend or backends.make(cfg.backend, self.spec, self.terrain, n, cfg.seed)
+        self.rng = np.random.default_rng(cfg.seed)
+        sp = self.spec
+        self.J = sp.num_joints
+        self.leg_idx, self.wheel_idx = sp.leg_idx, sp.wheel_idx
+        self.q0 = sp.arr("default_joint_pos")
+        self.scale = sp.arr("action_scale")
+        self.mass = float(getattr(self.backend, "total_mass", sp.total_mass) or sp.total_mass)
+        self.weight = self.mass * 9.81
+        left = [i for i, j in enumerate(sp.joint_names) if j.startswith("left_") and i in self.leg_idx
+                and any(k in j for k in ("hip", "knee", "ankle", "femur", "tibia"))]
+        self.left_idx = np.array(left)
+        self.right_idx = np.array([sp.joint_names.index(sp.joint_names[i].replace("left_", "right_")) for i in left])
+        self.mirror = np.array([-1.0 if ("roll" in sp.joint_names[i] or "yaw" in sp.joint_names[i]
+                                          or sp.joint_names[i] == "left_hip_joint") else 1.0 for i in left])
+        self.spawn, self.tile = self.terrain.spawn_points(n)
+        self.is_student = np.zeros(n, dtype=bool)
+        n_student = int(round(cfg.student_fraction * n))
+        if n_student:
+            self.is_student[n - n_student:] = True
+        self.rewards = RewardTable(dt=POLICY_DT)
+        self.schedule = StageSchedule(sp.stage_heights, cfg.force_gate_mg * self.weight,
+                                      allow_regression=cfg.allow_stage_regression,
+                                      single_stage=cfg.single_stage)
+        self.curriculum = ForceCurriculum(cfg.curriculum) if cfg.assist == "curriculum" else None
+        self.iteration = 0
+        self.max_steps = int(round(cfg.episode_s / POLICY_DT))
+        self.unactuated_steps = int(round(cfg.unactuated_s / POLICY_DT))
+        self.idle_steps = int(round(cfg.idle_s / POLICY_DT))
+        # per-env buffers
+        self.t = np.zeros(n, dtype=np.int64)
+        self.idle = np.zeros(n, dtype=np.int64)
+        self.action = np.zeros((n, self.J))
+        self.last_action = np.zeros((n, self.J))
+        self.last_last_action = np.zeros((n, self.J))
+        self.last_qvel = np.zeros((n, self.J))
+        self.commands = np.zeros((n, 3))
+        self.force = np.zeros((n, 3))
+        self.torque = np.zeros((n, 3))
+        self.history = np.zeros((n, cfg.history, self.obs_dim))
+        self._stats = np.zeros(4)  # sum(h > h1), sum(h > h2), sum |F|, count
+        self.state = None
+        self.reset_all()
+
+    # -- sizes ----------------------------------------------------------------------------
+    @property
+    def obs_dim(self):
+        return 9 + len(self.leg_idx) + 2 * self.J
+
+    @property
+    def teacher_dim(self):
+        return 3 * len(self.spec.foot_links) + 1 + 13 + 6
+
+    @property
+    def critic_dim(self):
+        return len(GRID_X) * len(GRID_Y) + 1 + 3
+
+    @property
+    def action_dim(self):
+        return self.J
+
+    @property
+    def stage(self):
+        return self.schedule.stage
+
+    # -- resets -----------------------------------------------------------------------------
+    def reset_all(self):
+        self._reset(np.arange(self.num_envs))
+        self.state = self.backend.state()
+        self._refresh_derived()
+        obs = self._observe(np.arange(self.num_envs))
+        self.history[:] = 0.0
+        self.history[:, -1] = obs["policy"]
+        obs["history"] = self.history.reshape(self.num_envs, -1).copy()
+        self.obs = obs
+        return obs
+
+    def _sample_poses(self, k):
+        if self.cfg.pose is not None:
+            return [self.cfg.pose] * k
+        return [POSES[i] for i in self.rng.integers(0, 4, size=k)]
+
+    def _reset(self, ids):
+        k = len(ids)
+        if k == 0:
+            return
+        r, c = self.rng, self.cfg
+        dr = _DR
+        noise = r.uniform(-dr.euler_noise, dr.euler_noise, size=(k, 3))
+        if c.standing_reset:
+            roll, pitch = noise[:, 0] * 0.3, noise[:, 1] * 0.3
+            z = self.spec.nominal_height + 0.03
+            joints = np.tile(self.q0, (k, 1))
+        else:
+            poses = self._sample_poses(k)
+            base = np.array([POSE_EULER[p] for p in poses])
+            roll, pitch = base[:, 0] + noise[:, 0], base[:, 1] + noise[:, 1]
+            z = self.spec.lying_height_max + 0.05
+            joints = self.q0 * r.uniform(*dr.joint_scale, size=(k, self.J))
+            lo, hi = self._joint_limits()
+            joints = np.clip(joints, lo, hi)
+        yaw = noise[:, 2]
+        quat = quat_from_euler(roll, pitch, yaw)
+        pos = self.spawn[ids].copy()
+        pos[:, 2] += z
+        vel = r.uniform(-dr.base_vel, dr.base_vel, size=(k, 2, 3)) * (not c.standing_reset)
+        self.backend.reset(ids, pos, quat, joints, vel[:, 0], vel[:, 1], np.zeros((k, self.J)))
+        if c.randomize:
+            self.backend.randomize(ids, {
+                "friction": r.uniform(*dr.friction, k), "restitution": r.uniform(*dr.restitution, k),
+                "base_mass_offset": r.uniform(*dr.base_mass, k),
+                "base_com_offset": np.stack([r.uniform(*dr.com_x, k), r.uniform(*dr.com_y, k),
+                                             r.uniform(*dr.com_z, k)], -1),
+                "kp_scale": r.uniform(*dr.kp_kd_scale, k), "kd_scale": r.uniform(*dr.kp_kd_scale, k),
+                "motor_strength": r.uniform(*dr.motor_strength, k)})
+        self.t[ids] = 0
+        self.idle[ids] = 0
+        self.action[ids] = self.last_action[ids] = self.last_last_action[ids] = 0.0
+        self.last_qvel[ids] = 0.0
+        self.force[ids] = self.torque[ids] = 0.0
+        self.history[ids] = 0.0
+        self.commands[ids] = 0.0
+        if c.fixed_command is not None:
+            self.commands[ids] = c.fixed_command
+        elif c.commands and self.stage == 2:
+            self.commands[ids, 0] = r.uniform(-c.max_lin_cmd, c.max_lin_cmd, k)
+            self.commands[ids, 2] = r.uniform(-c.max_yaw_cmd, c.max_yaw_cmd, k)
+
+    def _joint_limits(self):
+        if not hasattr(self, "_limits"):
+            import re
+            lo, hi = np.full(self.J, -np.inf), np.full(self.J, np.inf)
+            text = open(self.spec.urdf_path).read()
+            for i, j in enumerate(self.spec.joint_names):
+                m = re.search(rf'<joint name="{j}"[^>]*>.*?</joint>', text, re.S)
+                lim = m and re.search(r'lower="([^"]+)" upper="([^"]+)"', m.group(0))
+                if lim:
+                    lo[i], hi[i] = float(lim.group(1)), float(lim.group(2))
+            self._limits = (lo, hi)
+        return self._limits
+
+    # -- derived quantities -------------------------------------------------------------------
+    def _refresh_derived(self):
+        s = self.state
+        self.ground = self.terrain.height_at(s.base_pos[:, 0], s.base_pos[:, 1])
+        self.height = s.base_pos[:, 2] - self.ground
+        self.proj_g = projected_gravity(s.base_quat)
+
+    def _observe(self, ids):
+        s, sp = self.state, self.spec
+        q = s.base_quat[ids]
+        policy = np.concatenate([
+            s.base_ang_vel[ids] * 0.25, self.proj_g[ids], self.commands[ids] * np.array([2.0, 2.0, 0.25]),
+            (s.joint_pos[ids] - self.q0)[:, self.leg_idx], s.joint_vel[ids] * 0.05, self.action[ids]], -1)
+        rel = s.base_pos[ids] - self.spawn[ids]
+        rel[:, 2] = self.height[ids]
+        teacher = np.concatenate([
+            s.contact_forces[ids].reshape(len(ids), -1) * 0.01, self.height[ids, None], rel, q,
+            s.base_lin_vel[ids], s.base_ang_vel[ids] * 0.25,
+            self.force[ids] / max(self.cfg.force.f_max, 1e-9), self.torque[ids] / max(self.cfg.force.t_max, 1e-9)], -1)
+        yaw = yaw_of(q)
+        gx, gy = np.meshgrid(GRID_X, GRID_Y, indexing="ij")
+        gx, gy = gx.ravel()[None], gy.ravel()[None]
+        cy, sy = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+        px = s.base_pos[ids, 0:1] + cy * gx - sy * gy
+        py = s.base_pos[ids, 1:2] + sy * gx + cy * gy
+        hmap = np.clip(s.base_pos[ids, 2:3] - self.terrain.height_at(px, py), -1.0, 1.5)
+        lin_body = quat_rotate_inverse(q, s.base_lin_vel[ids])
+        critic = np.concatenate([hmap, self.height[ids, None], lin_body], -1)
+        return {"policy": policy, "teacher": teacher, "critic": critic}
+
+    # -- assistance -----------------------------------------------------------------------------
+    def _assist(self):
+        n, c = self.num_envs, self.cfg
+        if c.assist == "none":
+            f, t = np.zeros((n, 3)), np.zeros((n, 3))
+        elif c.assist == "curriculum":
+            f, t = self.curriculum.wrench(self.proj_g[:, 2])
+        else:
+            f, t = assist_wrench(self.height, np.full(n, self.schedule.h_cmd), self.state.base_quat,
+                                 self.iteration, c.force)
+        off = self.t < self.unactuated_steps
+        f[off] = 0.0
+        t[off] = 0.0
+        return f, t
+
+    # -- step ---------------------------------------------------------------------------------
+    def step(self, actions):
+        c, sp, n = self.cfg, self.spec, self.num_envs
+        a = np.clip(np.asarray(actions, dtype=np.float64), -c.action_clip, c.action_clip)
+        a[self.t < self.unactuated_steps] = 0.0
+        self.last_last_action[:] = self.last_action
+        self.last_action[:] = self.action
+        self.action[:] = a
+        if c.relative_actions:   # HoST: target = current q + beta * scale * a
+            beta = self.curriculum.rescale if self.curriculum else 1.0
+            targets = self.state.joint_pos + beta * self.scale * a
+            targets[self.t < self.unactuated_steps] = self.q0
+        else:
+            targets = self.q0 + self.scale * a
+        wheel_v = self.scale[self.wheel_idx] * a[:, self.wheel_idx]
+        self.force, self.torque = self._assist()
+        self.backend.step(targets, wheel_v, (self.force, self.torque), substeps=DECIMATION)
+        self.state = s = self.backend.state()
+        self._refresh_derived()
+        self.t += 1
+        # lying idle: trunk on the ground and below h1, for more than idle_s
+        lying = s.trunk_contact & (self.height < sp.stage_heights[0])
+        self.idle = np.where(lying, self.idle + 1, 0)
+        terminated = self.idle > self.idle_steps
+        truncated = (self.t >= self.max_steps) & ~terminated
+        # rewards
+        qacc = (s.joint_vel - self.last_qvel) / POLICY_DT
+        self.last_qvel[:] = s.joint_vel
+        feet_body = np.stack([quat_rotate_inverse(s.base_quat, s.foot_pos[:, i] - s.base_pos)
+                              for i in range(s.foot_pos.shape[1])], 1)
+        fz = s.contact_forces[:, :, 2]
+        stage_arr = np.full(n, self.stage)
+        x = RewardInputs(
+            lin_vel_body=quat_rotate_inverse(s.base_quat, s.base_lin_vel), ang_vel_body=s.base_ang_vel,
+            commands=self.commands, proj_gravity=self.proj_g, torque=s.joint_torque, joint_acc=qacc,
+            joint_vel=s.joint_vel, joint_pos_leg_err=(s.joint_pos - self.q0)[:, self.leg_idx],
+            action=self.action, last_action=self.last_action, last_last_action=self.last_last_action,
+            height=self.height, h_cmd=np.full(n, self.schedule.h_cmd), terminated=terminated,
+            feet_y_body=feet_body[:, :2, 1], leg_left=s.joint_pos[:, self.left_idx],
+            leg_right_mirrored=s.joint_pos[:, self.right_idx] * self.mirror,
+            feet_contact=np.linalg.norm(s.contact_forces, axis=-1) > CONTACT_THRESHOLD,
+            feet_force_z=fz.sum(-1), weight=self.weight)
+        reward, terms = self.rewards.compute(x, stage_arr)
+        costs = assist_costs(self.force, self.torque, c.force)
+        h1, h2 = sp.stage_heights[0], sp.stage_heights[1]
+        self._stats += (np.sum(self.height > h1), np.sum(self.height > h2),
+                        np.linalg.norm(self.force, axis=-1).sum(), n)
+        # observations of every env at the state reached (final obs for done envs)
+        obs = self._observe(np.arange(n))
+        done = terminated | truncated
+        info = {"terms": terms, "costs": costs, "stage": self.stage, "height": self.height.copy(),
+                "force": self.force.copy(), "torque": self.torque.copy()}
+        done_ids = np.flatnonzero(done)
+        if len(done_ids):
+            info["final_obs"] = {k: v[done_ids].copy() for k, v in obs.items()}
+            info["final_ids"] = done_ids
+            info["final_height"] = self.height[done_ids].copy()
+            if self.curriculum is not None:
+                self.curriculum.on_reset(self.height[done_ids])
+            self._reset(done_ids)
+            st = self.backend.state()
+            # refresh the reset rows of the cached state
+            for f in ("base_pos", "base_quat", "base_lin_vel", "base_ang_vel", "joint_pos", "joint_vel",
+                      "joint_torque", "contact_forces", "trunk_contact", "foot_pos"):
+                getattr(self.state, f)[done_ids] = getattr(st, f)[done_ids]
+            self._refresh_derived()
+            fresh = self._observe(done_ids)
+            for k in obs:
+                obs[k][done_ids] = fresh[k]
+        self.history[:, :-1] = self.history[:, 1:]
+        self.history[:, -1] = obs["policy"]
+        obs["history"] = self.history.reshape(n, -1).copy()
+        self.obs = obs
+        return obs, reward, terminated, truncated, info
+
+    # -- training hooks -----------------------------------------------------------------------
+    def end_rollout(self, iteration: int | None = None) -> dict:
+        """Called by the learner after each rollout: stage decision and rollout statistics."""
+        s1, s2, fsum, cnt = self._stats
+        cnt = max(cnt, 1)
+        stats = {"frac_above_h1": s1 / cnt, "frac_above_h2": s2 / cnt, "mean_force": fsum / cnt}
+        self.schedule.update(stats["frac_above_h1"], stats["frac_above_h2"], stats["mean_force"])
+        stats["stage"] = self.stage
+        self._stats[:] = 0.0
+        if iteration is not None:
+            self.iteration = iteration
+        return stats
+
+    def state_dict(self):
+        d = {"schedule": self.schedule.state_dict(), "iteration": self.iteration}
+        if self.curriculum is not None:
+            d["curriculum"] = self.curriculum.state_dict()
+        return d
+
+    def load_state_dict(self, d):
+        self.schedule.load_state_dict(d["schedule"])
+        self.iteration = int(d["iteration"])
+        if self.curriculum is not None and "curriculum" in d:
+            self.curriculum.load_state_dict(d["curriculum"])
+
+
+from .config import DomainRandomization as _DRC  # noqa: E402
+
+_DR = _DRC()

@@ -1,0 +1,145 @@
+"""Training driver: method preset -> env + learner, progress bar, TensorBoard + CSV logs,
+periodic atomic checkpoints, exact resume, warm start."""
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+from . import checkpoint
+from .config import TaskConfig
+from .envs import FallRecoveryVectorEnv
+from .force import ForceGuidanceConfig
+from .learn.config import PPOConfig
+
+
+def build(method, task_cfg: TaskConfig, ppo_cfg: PPOConfig, seed: int):
+    env = FallRecoveryVectorEnv(task_cfg)
+    learner = method.learner_class(env, ppo_cfg, seed=seed)
+    return env, learner
+
+
+def configs_for(method, robot, backend, terrain, num_envs, iterations, seed, network="cpu",
+                device="cpu", t_tag=None):
+    import robots
+    spec = robots.get(robot)
+    t_tag = t_tag or max(1, int(round(iterations * 3 / 8)))
+    # F_max ~1.47 m g (400 N on the 27.7 kg wheeled biped), mu = 8 / m
+    mass = spec.total_mass or 35.0
+    force = ForceGuidanceConfig(f_max=round(1.47 * mass * 9.81, 1), mu=8.0, t_max=10.0, t_tag=t_tag)
+    from .force import ForceCurriculumConfig
+    curriculum = ForceCurriculumConfig(f_start=round(0.6 * mass * 9.81, 1), success_height=spec.success_height)
+    task_kw = dict(robot=robot, backend=backend, terrain=terrain, num_envs=num_envs, seed=seed,
+                   force=force, curriculum=curriculum)
+    task_kw.update(method.task)
+    ppo_kw = dict(network=network, device=device)
+    ppo_kw.update(method.learner)
+    return TaskConfig(**task_kw), PPOConfig(**ppo_kw)
+
+
+class Logger:
+    def __init__(self, out: Path, resume: bool):
+        self.out = out
+        self.csv_path = out / "progress.csv"
+        self.fields = None
+        self.tb = None
+        try:
+            from torch.utils.tensorboard import SummaryWriter
+            self.tb = SummaryWriter(str(out / "tb"))
+        except Exception:  # noqa: BLE001 - TensorBoard is optional at run time
+            self.tb = None
+        if resume and self.csv_path.exists():
+            with open(self.csv_path) as f:
+                self.fields = next(csv.reader(f), None)
+
+    def log(self, it: int, stats: dict):
+        row = {"iteration": it, **{k: (float(v) if not isinstance(v, str) else v) for k, v in stats.items()}}
+        new = self.fields is None
+        if new:
+            self.fields = list(row)
+        with open(self.csv_path, "a", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=self.fields, extrasaction="ignore")
+            if new:
+                w.writeheader()
+            w.writerow(row)
+        if self.tb is not None:
+            for k, v in row.items():
+                if k != "iteration" and isinstance(v, float):
+                    self.tb.add_scalar(k, v, it)
+
+    def close(self):
+        if self.tb is not None:
+            self.tb.close()
+
+
+def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, resume: bool = False,
+          init_from: str | None = None, checkpoint_every: int = 50, keep_every: int = 100,
+          progress: bool = True, log=print):
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    last = out / "checkpoint_last.pt"
+    if resume and last.exists():
+        d, task_cfg, ppo_cfg = checkpoint.load(last)
+    env, learner = build(method, task_cfg, ppo_cfg, seed)
+    if resume and last.exists():
+        learner.load_state_dict(d["state"])
+        if "env_state" in d.get("extra", {}) and hasattr(env.task, "load_full_state"):
+            env.task.load_full_state(d["extra"]["env_state"])
+            learner.obs = learner._groups(None, {"groups": env.task.obs, "is_student": env.task.is_student})
+        log(f"resumed from {last} at iteration {learner.iteration}")
+    elif init_from:
+        d0, _, _ = checkpoint.load(init_from)
+        learner.load_state_dict(d0["state"], weights_only_policy=True)
+        log(f"initialized weights from {init_from}")
+    (out / "config.json").write_text(json.dumps({"method": method.name,
+                                                 "task": checkpoint._plain(task_cfg),
+                                                 "ppo": checkpoint._plain(ppo_cfg)}, indent=1))
+    logger = Logger(out, resume)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=iterations, initial=learner.iteration, unit="it", file=sys.stderr,
+                   dynamic_ncols=True, mininterval=2.0)
+    start = time.time()
+    try:
+        while learner.iteration < iterations:
+            stats = learner.iterate()
+            it = learner.iteration
+            logger.log(it, stats)
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix_str(f"{stats['steps_per_s']:.0f} st/s h={stats.get('height/mean', 0):.2f} "
+                                    f"stage={stats.get('stage', 0)} succ={stats.get('success_proxy', 0):.2f} "
+                                    f"F={stats.get('force/mean_N', 0):.0f}N")
+            if it % checkpoint_every == 0 or it == iterations:
+                save_checkpoint(learner, method, task_cfg, ppo_cfg, last)
+                if it % keep_every == 0 or it == iterations:
+                    save_checkpoint(learner, method, task_cfg, ppo_cfg, out / f"checkpoint_{it:05d}.pt")
+    finally:
+        if bar is not None:
+            bar.close()
+        logger.close()
+    log(f"trained {method.name} for {learner.iteration} iterations "
+        f"({learner.total_steps} env steps) in {time.time() - start:.0f} s -> {out}")
+    return learner
+
+
+def save_checkpoint(learner, method, task_cfg, ppo_cfg, path):
+    extra = {}
+    if hasattr(learner.task, "full_state"):
+        extra["env_state"] = learner.task.full_state()
+    checkpoint.save(path, method.name, task_cfg, ppo_cfg, learner.state_dict(), extra=extra)
+
+
+def export_weights(src, dst):
+    d, task_cfg, ppo_cfg = checkpoint.load(src)
+    checkpoint.save(dst, d["method"], task_cfg, ppo_cfg, d["state"], weights_only=True)
+
+
+__all__ = ["train", "configs_for", "build", "dataclasses", "os", "torch"]

@@ -1,0 +1,26 @@
+"""Robot descriptions: `robots.get(name)` -> `RobotSpec`.
+
+- `wheeled_biped`: armless bipedal-wheeled robot of the JiaRan class (URDF in `robots/urdf/`).
+- `g1_23dof`: Unitree G1 from example-robot-data, waist roll/pitch and wrist pitch/yaw locked.
+"""
+from __future__ import annotations
+
+from .spec import RobotSpec
+
+ROBOTS = ("wheeled_biped", "g1_23dof")
+_cache: dict[str, RobotSpec] = {}
+
+
+def get(name: str) -> RobotSpec:
+    if name not in ROBOTS:
+        raise ValueError(f"unknown robot {name!r}; valid choices: {', '.join(ROBOTS)}")
+    if name not in _cache:
+        if name == "wheeled_biped":
+            from .wheeled_biped import spec
+        else:
+            from .g1 import spec
+        _cache[name] = spec()
+    return _cache[name]
+
+
+__all__ = ["RobotSpec", "get", "ROBOTS"]
