@@ -9,6 +9,7 @@ Motor actuators take the torque as ctrl (gear 1, no ctrl clipping: the motor mod
 from __future__ import annotations
 
 import os
+import time
 
 import mujoco
 import numpy as np
@@ -35,6 +36,8 @@ def build_spec(robot_spec, terrain) -> mujoco.MjSpec:
     spec.option.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
     spec.visual.global_.offwidth = 1280
     spec.visual.global_.offheight = 720
+    spec.visual.headlight.ambient = [0.45, 0.45, 0.45]
+    spec.visual.headlight.diffuse = [0.6, 0.6, 0.6]
     base = spec.body(robot_spec.base_link)
     if base is None:
         raise ValueError(f"base link {robot_spec.base_link!r} not found in {robot_spec.urdf_path}")
@@ -69,7 +72,8 @@ def build_spec(robot_spec, terrain) -> mujoco.MjSpec:
                      builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, width=256, height=256,
                      rgb1=[0.6, 0.75, 0.9], rgb2=[0.95, 0.97, 1.0])
     wb = spec.worldbody
-    wb.add_light(pos=[0, 0, 6], dir=[0, 0, -1], diffuse=[0.8, 0.8, 0.8], castshadow=False)
+    wb.add_light(pos=[0, 0, 6], dir=[0.3, 0.2, -1], diffuse=[0.5, 0.5, 0.5], castshadow=False,
+                 type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
     common = dict(contype=TERRAIN_CONTYPE, conaffinity=TERRAIN_CONAFF, material="ground",
                   friction=[TERRAIN_FRICTION, 0.005, 0.0001], solmix=1e-6)
     if terrain.is_flat:
@@ -90,6 +94,13 @@ def build_spec(robot_spec, terrain) -> mujoco.MjSpec:
     return spec
 
 
+def _as_slice(idx):
+    idx = np.asarray(idx)
+    if len(idx) and np.all(np.diff(idx) == 1):
+        return slice(int(idx[0]), int(idx[-1]) + 1)
+    return idx
+
+
 class MujocoBackend:
     name = "mujoco"
 
@@ -105,6 +116,8 @@ class MujocoBackend:
         self.qadr = np.array([m.jnt_qposadr[j] for j in jids])
         self.vadr = np.array([m.jnt_dofadr[j] for j in jids])
         self.act_ids = np.array([m.actuator(f"motor_{j}").id for j in robot_spec.joint_names])
+        # contiguous index sets become slices (views, no gather) on the hot path
+        self.qsl, self.vsl, self.asl = (_as_slice(x) for x in (self.qadr, self.vadr, self.act_ids))
         self.base_id = m.body(robot_spec.base_link).id
         self.foot_ids = np.array([m.body(b).id for b in robot_spec.foot_links])
         self.trunk_ids = np.array([m.body(b).id for b in robot_spec.trunk_links])
@@ -151,11 +164,72 @@ class MujocoBackend:
             self.xfrc[:, self.base_id, 0:3] = wrench[0]
             self.xfrc[:, self.base_id, 3:6] = wrench[1]
         for _ in range(substeps):
-            tau = actuate(a.q_target, a.v_target, self.qpos[:, self.qadr], self.qvel[:, self.vadr],
+            tau = actuate(a.q_target, a.v_target, self.qpos[:, self.qsl], self.qvel[:, self.vsl],
                           a.kp, a.kd, a.wheel_mask, a.effort, a.vmax, a.strength)
-            self.ctrl[:, self.act_ids] = tau
+            self.ctrl[:, self.asl] = tau
             self.batch.step(nstep=1)
         a.torque[:] = tau
+
+    # -- benchmark / snapshot helpers (not part of the protocol) ---------------------------
+    def raw_step(self, substeps=4):
+        for _ in range(substeps):
+            self.batch.step(nstep=1)
+
+    def get_state(self):
+        return {k: self.batch.bind(k).copy() for k in ("qpos", "qvel", "qacc_warmstart", "ctrl",
+                                                       "xfrc_applied", "time")}
+
+    def set_state(self, st):
+        for k, v in st.items():
+            self.batch.bind(k)[:] = v
+        self.batch.forward()
+
+    RANDOMIZED_FIELDS = ("geom_friction", "geom_solref", "body_mass", "body_ipos")
+
+    def full_state(self) -> dict:
+        """Everything that determines the next steps: sim state, per-env model fields, gains."""
+        d = {"sim": self.get_state(), "model": {}}
+        for f in self.RANDOMIZED_FIELDS:
+            v = self.batch.expanded(f)
+            if v is not None:
+                d["model"][f] = np.array(v)
+        a = self.act
+        d["act"] = {"kp": a.kp.copy(), "kd": a.kd.copy(), "strength": a.strength.copy(),
+                    "torque": a.torque.copy(), "q_target": a.q_target.copy(), "v_target": a.v_target.copy()}
+        return d
+
+    def load_full_state(self, d):
+        for f, v in d["model"].items():
+            self.batch.expand(f)[:] = v
+        if any(f in d["model"] for f in ("body_mass", "body_ipos")):
+            self.batch.set_const()
+        for k, v in d["act"].items():
+            getattr(self.act, k)[:] = v
+        self.set_state(d["sim"])
+
+    @property
+    def nthread(self):
+        return self.batch.nthread
+
+    def raw_single_thread_rate(self, snapshot, nsteps):
+        b1 = mjb.Batch(self.model, self.num_envs, nthread=1, persistent=True)
+        for k, v in snapshot.items():
+            b1.bind(k)[:] = v
+        b1.forward()
+        best = np.inf
+        for _ in range(2):
+            t0 = time.perf_counter()
+            for _ in range(nsteps):
+                b1.step(nstep=1)
+            best = min(best, time.perf_counter() - t0)
+        return self.num_envs * nsteps / best
+
+    def raw_fused_rate(self, snapshot, steps, substeps):
+        self.set_state(snapshot)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            self.batch.step(nstep=substeps)
+        return self.num_envs * steps * substeps / (time.perf_counter() - t0)
 
     def state(self) -> RobotState:
         qpos, qvel = self.qpos, self.qvel

@@ -8,6 +8,9 @@ import sys
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+# torch threads sleep instead of spinning when they wait: on a 2-core machine shared with
+# MuJoCo threads (or a second job) spinning OpenMP workers slowed updates by 10x or more
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 
 class UsageError(Exception):

@@ -57,6 +57,8 @@ class TaskConfig:
     standing_reset: bool = False         # `walk_pretrain`: start standing
     fixed_command: tuple[float, float, float] | None = None  # eval: e.g. (0.8, 0, 0)
     terrain_levels: int = 4
+    balanced_poses: bool = False         # eval: env i always starts in POSES[i % 4]
+    spawn_type: str | None = None        # eval: spawn only on tiles of this terrain type
 
     def __post_init__(self):
         def bad(name, value, valid):

@@ -36,6 +36,8 @@ v* = scale * a (|a| = 1 ~ 10 rad/s ~ 0.9 m/s); clipped to +-action_clip.
 """
 from __future__ import annotations
 
+import re
+
 import numpy as np
 
 import backends
@@ -80,7 +82,7 @@ class FallRecoveryTask:
         self.right_idx = np.array([sp.joint_names.index(sp.joint_names[i].replace("left_", "right_")) for i in left])
         self.mirror = np.array([-1.0 if ("roll" in sp.joint_names[i] or "yaw" in sp.joint_names[i]
                                           or sp.joint_names[i] == "left_hip_joint") else 1.0 for i in left])
-        self.spawn, self.tile = self.terrain.spawn_points(n)
+        self.spawn, self.tile = self.terrain.spawn_points(n, cfg.spawn_type)
         self.is_student = np.zeros(n, dtype=bool)
         n_student = int(round(cfg.student_fraction * n))
         if n_student:
@@ -142,9 +144,12 @@ class FallRecoveryTask:
         self.obs = obs
         return obs
 
-    def _sample_poses(self, k):
+    def _sample_poses(self, ids):
+        k = len(ids)
         if self.cfg.pose is not None:
             return [self.cfg.pose] * k
+        if self.cfg.balanced_poses:
+            return [POSES[i % 4] for i in ids]
         return [POSES[i] for i in self.rng.integers(0, 4, size=k)]
 
     def _reset(self, ids):
@@ -159,7 +164,7 @@ class FallRecoveryTask:
             z = self.spec.nominal_height + 0.03
             joints = np.tile(self.q0, (k, 1))
         else:
-            poses = self._sample_poses(k)
+            poses = self._sample_poses(ids)
             base = np.array([POSE_EULER[p] for p in poses])
             roll, pitch = base[:, 0] + noise[:, 0], base[:, 1] + noise[:, 1]
             z = self.spec.lying_height_max + 0.05
@@ -195,7 +200,6 @@ class FallRecoveryTask:
 
     def _joint_limits(self):
         if not hasattr(self, "_limits"):
-            import re
             lo, hi = np.full(self.J, -np.inf), np.full(self.J, np.inf)
             text = open(self.spec.urdf_path).read()
             for i, j in enumerate(self.spec.joint_names):
@@ -306,6 +310,8 @@ class FallRecoveryTask:
         done_ids = np.flatnonzero(done)
         if len(done_ids):
             info["final_obs"] = {k: v[done_ids].copy() for k, v in obs.items()}
+            final_hist = np.concatenate([self.history[done_ids, 1:], obs["policy"][done_ids, None]], 1)
+            info["final_obs"]["history"] = final_hist.reshape(len(done_ids), -1)
             info["final_ids"] = done_ids
             info["final_height"] = self.height[done_ids].copy()
             if self.curriculum is not None:
@@ -338,6 +344,36 @@ class FallRecoveryTask:
         if iteration is not None:
             self.iteration = iteration
         return stats
+
+    _BUFFERS = ("t", "idle", "action", "last_action", "last_last_action", "last_qvel", "commands",
+                "force", "torque", "history", "_stats")
+
+    def full_state(self) -> dict:
+        """The whole simulation + task state (for exact resume), numpy arrays as torch tensors."""
+        import torch
+        if not hasattr(self.backend, "full_state"):
+            return {}
+        T = lambda x: torch.from_numpy(np.ascontiguousarray(x))  # noqa: E731
+        tree = lambda d: {k: (tree(v) if isinstance(v, dict) else T(v)) for k, v in d.items()}  # noqa: E731
+        st = self.state
+        return {"backend": tree(self.backend.full_state()),
+                "buffers": {k: T(getattr(self, k)) for k in self._BUFFERS},
+                "obs": tree(self.obs),
+                "state": {f: T(getattr(st, f)) for f in st.__dataclass_fields__},
+                "rng": self.rng.bit_generator.state}
+
+    def load_full_state(self, d):
+        if not d:
+            return
+        from backends.base import RobotState
+        untree = lambda x: {k: (untree(v) if isinstance(v, dict) else v.numpy().copy()) for k, v in x.items()}  # noqa: E731
+        self.backend.load_full_state(untree(d["backend"]))
+        for k, v in d["buffers"].items():
+            getattr(self, k)[...] = v.numpy()
+        self.obs = untree(d["obs"])
+        self.state = RobotState(**untree(d["state"]))
+        self._refresh_derived()
+        self.rng.bit_generator.state = d["rng"]
 
     def state_dict(self):
         d = {"schedule": self.schedule.state_dict(), "iteration": self.iteration}

@@ -117,6 +117,10 @@ class ActorCritic(nn.Module):
         values = torch.cat([c(c_in) for c in self.critics], -1)
         return mean, self.std().expand_as(mean), values
 
+    def act_mean(self, obs):
+        """Deterministic action (no critics evaluated)."""
+        return self.actor(self.actor_input(obs)[0])
+
     def values(self, obs):
         return self.forward(obs)[2]
 

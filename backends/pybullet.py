@@ -1,0 +1,383 @@
+"""PyBullet backend: the same URDF and heightfield, torque control with the shared actuation
+function on every substep (default motors disabled), the wrench re-applied every substep
+(PyBullet clears external forces after each stepSimulation), environments spread over
+worker processes (one DIRECT client per environment) so all cores are used.
+
+Conventions converted at this module's boundary only:
+- quaternions: PyBullet (x, y, z, w) <-> project (w, x, y, z);
+- PyBullet's base pose/velocity is that of the base's inertial (CoM) frame; the project's
+  is the base link frame (as MuJoCo's free joint), so poses and velocities are shifted;
+- angular velocity: PyBullet's world frame -> body frame.
+
+Each env's client loads only its own tile of the shared heightfield (plus a margin), at the
+same world coordinates, so heights match the numpy array exactly.
+Not supported by PyBullet's API: changing the base CoM at run time (`base_com_offset` is
+ignored, and reported in `unsupported_randomization`) and joint armature.
+"""
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+
+import numpy as np
+
+from .actuation import actuate
+from .base import PHYSICS_DT, Actuators, RobotState, check_params, check_step_args
+
+CONTACT_GROUND = -1
+TILE_MARGIN = 1.0  # m of heightfield loaded around each env's tile
+
+
+# -- quaternion helpers (w, x, y, z) -------------------------------------------------------
+def _rot(q, v):
+    w, u = q[..., :1], q[..., 1:]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
+def _rot_inv(q, v):
+    return _rot(np.concatenate([q[..., :1], -q[..., 1:]], -1), v)
+
+
+def _to_pb(q):
+    return [float(q[1]), float(q[2]), float(q[3]), float(q[0])]
+
+
+def _from_pb(q):
+    return np.array([q[3], q[0], q[1], q[2]])
+
+
+class _World:
+    """One environment: a DIRECT client with terrain + robot (lives in a worker)."""
+
+    def __init__(self, spec, terrain_patch, tile_xy):
+        import pybullet as pb
+        from pybullet_utils import bullet_client
+        self.pb = pb
+        c = self.c = bullet_client.BulletClient(connection_mode=pb.DIRECT)
+        c.setGravity(0, 0, -9.81)
+        c.setTimeStep(PHYSICS_DT)
+        c.setPhysicsEngineParameter(numSubSteps=0, numSolverIterations=50, enableConeFriction=1)
+        heights, origin, res = terrain_patch
+        if heights is None:
+            shape = c.createCollisionShape(pb.GEOM_PLANE)
+            self.ground = c.createMultiBody(0, shape, basePosition=[0, 0, 0])
+        else:
+            nx, ny = heights.shape
+            lo, hi = float(heights.min()), float(heights.max())
+            data = heights.T.ravel()  # index ix + iy * nx: rows run along x
+            shape = c.createCollisionShape(pb.GEOM_HEIGHTFIELD, meshScale=[res, res, 1.0],
+                                           heightfieldData=data.tolist(), numHeightfieldRows=nx,
+                                           numHeightfieldColumns=ny)
+            centre = [origin[0] + (nx - 1) * res / 2, origin[1] + (ny - 1) * res / 2, (lo + hi) / 2]
+            self.ground = c.createMultiBody(0, shape, basePosition=centre)
+        c.changeDynamics(self.ground, -1, lateralFriction=1.0, restitution=1.0)
+        self.robot = c.loadURDF(spec.urdf_path, basePosition=[tile_xy[0], tile_xy[1], 1.0],
+                                flags=pb.URDF_USE_INERTIA_FROM_FILE)
+        r = self.robot
+        names = {c.getJointInfo(r, i)[1].decode(): i for i in range(c.getNumJoints(r))}
+        links = {c.getJointInfo(r, i)[12].decode(): i for i in range(c.getNumJoints(r))}
+        links[c.getBodyInfo(r)[0].decode()] = -1
+        missing = [j for j in spec.joint_names if j not in names]
+        if missing:
+            raise ValueError(f"joints {missing} not found in {spec.urdf_path}")
+        self.jidx = [names[j] for j in spec.joint_names]
+        self.foot_links = [links[l] for l in spec.foot_links]
+        self.trunk_links = {links[l] for l in spec.trunk_links if l in links}
+        c.setJointMotorControlArray(r, self.jidx, pb.VELOCITY_CONTROL, forces=[0.0] * len(self.jidx))
+        for j, d in zip(self.jidx, spec.damping):
+            c.changeDynamics(r, j, jointDamping=d, linearDamping=0.0, angularDamping=0.0)
+        c.changeDynamics(r, -1, linearDamping=0.0, angularDamping=0.0)
+        self.all_links = [-1] + list(range(c.getNumJoints(r)))
+        for l in self.all_links:
+            c.changeDynamics(r, l, lateralFriction=1.0, restitution=0.0)
+        self.base_mass0 = c.getDynamicsInfo(r, -1)[0]
+        self.com_local = np.array(c.getDynamicsInfo(r, -1)[3])  # base inertial frame in link frame
+        self.total_mass = sum(c.getDynamicsInfo(r, l)[0] for l in self.all_links)
+        self.torque = np.zeros(len(self.jidx))
+        self.force = np.zeros(3)
+        self.ext_torque = np.zeros(3)
+
+    # link frame <-> inertial frame
+    def reset(self, pos, quat, qj, lin=None, ang_body=None, qdj=None):
+        c = self.c
+        com = pos + _rot(quat, self.com_local)
+        c.resetBasePositionAndOrientation(self.robot, com.tolist(), _to_pb(quat))
+        lin = np.zeros(3) if lin is None else lin
+        ang_w = _rot(quat, np.zeros(3) if ang_body is None else ang_body)
+        v_com = lin + np.cross(ang_w, com - pos)
+        c.resetBaseVelocity(self.robot, v_com.tolist(), ang_w.tolist())
+        qdj = np.zeros(len(self.jidx)) if qdj is None else qdj
+        for j, q, qd in zip(self.jidx, qj, qdj):
+            c.resetJointState(self.robot, j, float(q), float(qd))
+        self.torque[:] = 0.0
+
+    def joint_states(self):
+        st = self.c.getJointStates(self.robot, self.jidx)
+        return np.array([s[0] for s in st]), np.array([s[1] for s in st])
+
+    def apply(self, tau, force, torque):
+        c, r = self.c, self.robot
+        c.setJointMotorControlArray(r, self.jidx, self.pb.TORQUE_CONTROL, forces=tau.tolist())
+        if force is not None:
+            com, _ = c.getBasePositionAndOrientation(r)
+            c.applyExternalForce(r, -1, force.tolist(), com, self.pb.WORLD_FRAME)
+            c.applyExternalTorque(r, -1, torque.tolist(), self.pb.WORLD_FRAME)
+        c.stepSimulation()
+
+    def state(self):
+        c, r = self.c, self.robot
+        com, qpb = c.getBasePositionAndOrientation(r)
+        quat = _from_pb(qpb)
+        pos = np.array(com) - _rot(quat, self.com_local)
+        v_com, ang_w = (np.array(v) for v in c.getBaseVelocity(r))
+        lin = v_com + np.cross(ang_w, pos - np.array(com))
+        q, qd = self.joint_states()
+        feet = np.zeros((len(self.foot_links), 3))
+        foot_pos = np.zeros((len(self.foot_links), 3))
+        trunk = False
+        for cp in c.getContactPoints(bodyA=r, bodyB=self.ground):
+            link = cp[3]
+            if link in self.trunk_links:
+                trunk = True
+            if link in self.foot_links:
+                k = self.foot_links.index(link)
+                # force of the ground (B) on the link (A): along contactNormalOnB
+                feet[k] += (cp[9] * np.array(cp[7]) + cp[10] * np.array(cp[11]) + cp[12] * np.array(cp[13]))
+        for k, l in enumerate(self.foot_links):
+            foot_pos[k] = c.getLinkState(r, l)[4]
+        return (pos, quat, lin, _rot_inv(quat, ang_w), q, qd, self.torque.copy(), feet, trunk, foot_pos)
+
+    def randomize(self, p):
+        c, r = self.c, self.robot
+        if "friction" in p or "restitution" in p:
+            kw = {}
+            if "friction" in p:
+                kw["lateralFriction"] = float(p["friction"])
+            if "restitution" in p:
+                kw["restitution"] = float(p["restitution"])
+            for l in self.all_links:
+                c.changeDynamics(r, l, **kw)
+        if "base_mass_offset" in p:
+            c.changeDynamics(r, -1, mass=float(self.base_mass0 + p["base_mass_offset"]))
+
+    def render(self, width, height, camera):
+        c = self.c
+        pos = self.state()[0]
+        cam = camera or {}
+        view = c.computeViewMatrixFromYawPitchRoll(
+            cameraTargetPosition=[pos[0], pos[1], max(pos[2], 0.3)], distance=cam.get("distance", 2.6),
+            yaw=cam.get("azimuth", 120.0) - 90.0, pitch=cam.get("elevation", -18.0), roll=0, upAxisIndex=2)
+        proj = c.computeProjectionMatrixFOV(fov=45, aspect=width / height, nearVal=0.05, farVal=50)
+        img = c.getCameraImage(width, height, view, proj, renderer=self.pb.ER_TINY_RENDERER)
+        return np.reshape(np.asarray(img[2], dtype=np.uint8), (height, width, 4))[:, :, :3].copy()
+
+    def get_state(self):
+        return self.c.saveState()
+
+    def set_state(self, sid):
+        self.c.restoreState(sid)
+
+
+def _worker(conn, spec, patches, tiles):
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    devnull = os.open(os.devnull, os.O_WRONLY)   # the C library prints on every connect
+    os.dup2(devnull, 1)
+    try:
+        worlds = [_World(spec, patch, xy) for patch, xy in zip(patches, tiles)]
+        act = Actuators(spec, len(worlds))
+        conn.send(("ok", [w.total_mass for w in worlds]))
+    except Exception as e:  # noqa: BLE001 - reported to the parent as one line
+        conn.send(("error", f"{type(e).__name__}: {e}"))
+        return
+    n = len(worlds)
+    while True:
+        cmd, arg = conn.recv()
+        try:
+            if cmd == "step":
+                jt, wv, wrench, substeps = arg
+                act.set_targets(jt, wv)
+                for _ in range(substeps):
+                    js = [w.joint_states() for w in worlds]
+                    q = np.array([s[0] for s in js])
+                    qd = np.array([s[1] for s in js])
+                    tau = actuate(act.q_target, act.v_target, q, qd, act.kp, act.kd, act.wheel_mask,
+                                  act.effort, act.vmax, act.strength)
+                    for i, w in enumerate(worlds):
+                        w.apply(tau[i], None if wrench is None else wrench[0][i],
+                                None if wrench is None else wrench[1][i])
+                for i, w in enumerate(worlds):
+                    w.torque[:] = tau[i]
+                conn.send(("ok", None))
+            elif cmd == "state":
+                conn.send(("ok", [w.state() for w in worlds]))
+            elif cmd == "reset":
+                for i, args in arg:
+                    worlds[i].reset(*args)
+                conn.send(("ok", None))
+            elif cmd == "randomize":
+                ids, params = arg
+                for k, i in enumerate(ids):
+                    worlds[i].randomize({p: v[k] for p, v in params.items()})
+                act.randomize(np.asarray(ids, dtype=np.int64), params)
+                conn.send(("ok", None))
+            elif cmd == "raw":
+                for _ in range(arg):
+                    for w in worlds:
+                        w.c.stepSimulation()
+                conn.send(("ok", None))
+            elif cmd == "render":
+                i, wd, ht, cam = arg
+                conn.send(("ok", worlds[i].render(wd, ht, cam)))
+            elif cmd == "get_state":
+                conn.send(("ok", ([w.get_state() for w in worlds], act.torque.copy())))
+            elif cmd == "set_state":
+                for w, sid in zip(worlds, arg):
+                    w.set_state(sid)
+                conn.send(("ok", None))
+            elif cmd == "close":
+                for w in worlds:
+                    w.c.disconnect()
+                conn.send(("ok", None))
+                return
+        except Exception as e:  # noqa: BLE001
+            conn.send(("error", f"{type(e).__name__}: {e}"))
+
+
+class PybulletBackend:
+    name = "pybullet"
+
+    def __init__(self, robot_spec, terrain, num_envs, seed=0, num_workers=None):
+        if not os.path.isfile(robot_spec.urdf_path):
+            raise ValueError(f"URDF {robot_spec.urdf_path!r} does not exist")
+        self.spec, self.terrain, self.num_envs = robot_spec, terrain, num_envs
+        self.num_workers = max(1, min(num_workers or os.cpu_count() or 1, num_envs))
+        spawn, tiles = terrain.spawn_points(num_envs)
+        self.tile_of_env = tiles
+        self.split = np.array_split(np.arange(num_envs), self.num_workers)
+        ctx = mp.get_context("spawn")
+        self.conns, self.procs = [], []
+        for ids in self.split:
+            patches = [self._patch(tiles[i]) for i in ids]
+            a, b = ctx.Pipe()
+            p = ctx.Process(target=_worker, args=(b, robot_spec, patches, spawn[ids, :2]), daemon=True)
+            p.start()
+            self.conns.append(a)
+            self.procs.append(p)
+        masses = []
+        for c in self.conns:
+            status, val = c.recv()
+            if status != "ok":
+                self.close()
+                raise ValueError(f"PyBullet could not load {robot_spec.urdf_path!r}: {val}")
+            masses += val
+        self.total_mass = float(masses[0])
+        self.act_torque = np.zeros((num_envs, robot_spec.num_joints))
+        self.unsupported_randomization = ("base_com_offset",)
+
+    def _patch(self, tile):
+        t = self.terrain
+        if t.is_flat:
+            return (None, None, t.resolution)
+        centre = t.tile_centres()[tile]
+        half = t.tile_size / 2 + TILE_MARGIN
+        i0 = int(np.floor((centre[0] - half - t.origin[0]) / t.resolution))
+        j0 = int(np.floor((centre[1] - half - t.origin[1]) / t.resolution))
+        nx, ny = t.heights.shape
+        i0, j0 = max(i0, 0), max(j0, 0)
+        k = int(round(2 * half / t.resolution)) + 1
+        i1, j1 = min(i0 + k, nx), min(j0 + k, ny)
+        patch = t.heights[i0:i1, j0:j1].copy()
+        origin = t.origin + np.array([i0, j0]) * t.resolution
+        return (patch, origin, t.resolution)
+
+    def _call(self, msgs):
+        for c, m in zip(self.conns, msgs):
+            c.send(m)
+        out = []
+        for c in self.conns:
+            status, val = c.recv()
+            if status != "ok":
+                raise RuntimeError(f"PyBullet worker failed: {val}")
+            out.append(val)
+        return out
+
+    def _local(self, env_ids):
+        env_ids = np.asarray(env_ids, dtype=np.int64)
+        per = []
+        for ids in self.split:
+            mask = np.isin(env_ids, ids)
+            per.append((np.flatnonzero(mask), env_ids[mask] - ids[0]))
+        return per
+
+    # -- protocol ---------------------------------------------------------------------------
+    def reset(self, env_ids, base_pos, base_quat, joint_pos, base_lin_vel=None, base_ang_vel=None,
+              joint_vel=None):
+        msgs = []
+        for rows, local in self._local(env_ids):
+            items = []
+            for r, i in zip(rows, local):
+                items.append((int(i), (np.asarray(base_pos[r], float), np.asarray(base_quat[r], float),
+                                       np.asarray(joint_pos[r], float),
+                                       None if base_lin_vel is None else np.asarray(base_lin_vel[r], float),
+                                       None if base_ang_vel is None else np.asarray(base_ang_vel[r], float),
+                                       None if joint_vel is None else np.asarray(joint_vel[r], float))))
+            msgs.append(("reset", items))
+        self._call(msgs)
+
+    def step(self, joint_targets, wheel_velocity_targets, wrench=None, substeps=4):
+        jt, wv, wrench = check_step_args(self.num_envs, self.spec, joint_targets, wheel_velocity_targets, wrench)
+        msgs = [("step", (jt[ids], wv[ids], None if wrench is None else (wrench[0][ids], wrench[1][ids]),
+                          substeps)) for ids in self.split]
+        self._call(msgs)
+
+    def state(self) -> RobotState:
+        rows = [s for part in self._call([("state", None)] * self.num_workers) for s in part]
+        f = lambda i: np.stack([r[i] for r in rows])  # noqa: E731
+        return RobotState(base_pos=f(0), base_quat=f(1), base_lin_vel=f(2), base_ang_vel=f(3),
+                          joint_pos=f(4), joint_vel=f(5), joint_torque=f(6), contact_forces=f(7),
+                          trunk_contact=np.array([r[8] for r in rows]), foot_pos=f(9))
+
+    def randomize(self, env_ids, params):
+        env_ids = np.asarray(env_ids, dtype=np.int64)
+        check_params(params, len(env_ids))
+        msgs = []
+        for rows, local in self._local(env_ids):
+            msgs.append(("randomize", (local.tolist(), {k: np.asarray(v)[rows] for k, v in params.items()})))
+        self._call(msgs)
+
+    def render(self, env_id=0, width=640, height=480, camera=None):
+        w = int(np.searchsorted([ids[-1] for ids in self.split], env_id))
+        local = env_id - self.split[w][0]
+        self.conns[w].send(("render", (int(local), width, height, camera)))
+        status, val = self.conns[w].recv()
+        if status != "ok":
+            raise RuntimeError(val)
+        return val
+
+    # -- benchmark / snapshot helpers ----------------------------------------------------------
+    def raw_step(self, substeps=4):
+        self._call([("raw", substeps)] * self.num_workers)
+
+    def get_state(self):
+        return self._call([("get_state", None)] * self.num_workers)
+
+    def set_state(self, st):
+        self._call([("set_state", s[0]) for s in st])
+
+    def close(self):
+        for c, p in zip(self.conns, self.procs):
+            try:
+                if p.is_alive():
+                    c.send(("close", None))
+                    c.recv()
+            except (EOFError, BrokenPipeError, OSError):
+                pass
+            p.join(timeout=2)
+            if p.is_alive():
+                p.terminate()
+        self.conns, self.procs = [], []
+
+    def __del__(self):
+        if getattr(self, "procs", None):
+            self.close()

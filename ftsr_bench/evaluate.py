@@ -1,0 +1,118 @@
+"""Evaluation protocol: no assist force, no observation noise, fixed seeds, all four initial
+poses in equal numbers, 10 s episodes, per terrain; the deployable (student) policy."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import torch
+
+from . import checkpoint
+from .config import TaskConfig
+from .learn.config import NETWORK_PRESETS
+from .learn.networks import ActorCritic
+from .metrics import EpisodeMetrics, summarize
+from .task import FallRecoveryTask
+
+EVAL_EPISODE_S = 10.0
+
+
+def policy_from_checkpoint(path):
+    """-> (ActorCritic in eval mode, TaskConfig, PPOConfig, checkpoint dict)."""
+    d, task_cfg, ppo_cfg = checkpoint.load(path)
+    import robots
+    from .task import GRID_X, GRID_Y
+    spec = robots.get(task_cfg.robot)
+    J, L = spec.num_joints, len(spec.leg_idx)
+    obs_dim = 9 + L + 2 * J
+    dims = {"policy": obs_dim, "teacher": 3 * len(spec.foot_links) + 20,
+            "critic": len(GRID_X) * len(GRID_Y) + 4, "history": obs_dim * task_cfg.history}
+    n_heads = max(1, len(ppo_cfg.reward_groups))
+    policy_state = d["state"]["policy"]
+    n_values = sum(1 for k in policy_state if k.startswith("critics.") and k.endswith(".0.weight"))
+    hidden, enc = NETWORK_PRESETS[ppo_cfg.network]
+    ac = ActorCritic(dims, J, hidden, enc, max(n_values, n_heads), ppo_cfg.teacher_student,
+                     ppo_cfg.latent_dim, ppo_cfg.init_std, ppo_cfg.min_std, ppo_cfg.normalize_obs)
+    try:
+        ac.load_state_dict(policy_state)
+    except RuntimeError as e:
+        raise checkpoint.CheckpointError(f"checkpoint {str(path)!r} does not match its configuration: "
+                                         f"{str(e).splitlines()[0]}") from None
+    ac.eval()
+    # inference batches are small: one intra-op thread avoids oversubscription with MuJoCo's
+    torch.set_num_threads(1)
+    return ac, task_cfg, ppo_cfg, d
+
+
+def run_policy(ac, task, steps, as_teacher=False, metrics=None, on_step=None):
+    n = task.num_envs
+    is_student = torch.full((n,), not as_teacher, dtype=torch.bool)
+    obs = task.obs
+    for _ in range(steps):
+        with torch.no_grad():
+            g = {k: torch.as_tensor(v, dtype=torch.float32) for k, v in obs.items()}
+            g["is_student"] = is_student
+            mean = ac.act_mean(g)
+        obs, _, _, _, info = task.step(mean.numpy())
+        if metrics is not None:
+            s = task.state
+            # the metrics need the pre-reset state of envs that just finished
+            metrics.update(_pre_reset(info, "height", task.height), s.joint_pos, s.joint_vel,
+                           s.joint_torque, s.foot_pos)
+        if on_step is not None:
+            on_step(task, info)
+    return obs
+
+
+def _pre_reset(info, key, current):
+    if "final_ids" not in info:
+        return current
+    out = current.copy()
+    out[info["final_ids"]] = info["final_height"]
+    return out
+
+
+def evaluate(ac, task_cfg: TaskConfig, backend, terrain, episodes, seed, pose=None, command=None,
+             num_envs=200, as_teacher=False, randomize=True):
+    """Runs `episodes` episodes of 10 s; returns the summary dict (public JSON keys)."""
+    per_env_all = []
+    remaining, round_ = episodes, 0
+    spawn_type = None if terrain == "mixed" else terrain
+    while remaining > 0:
+        n = min(num_envs, remaining)
+        cfg = dataclasses.replace(
+            task_cfg, backend=backend, terrain=terrain, num_envs=n, seed=seed + 1000 * round_,
+            assist="none", episode_s=EVAL_EPISODE_S, pose=pose, balanced_poses=pose is None,
+            fixed_command=None if command is None else (float(command), 0.0, 0.0),
+            student_fraction=0.0 if as_teacher else 1.0, randomize=randomize, spawn_type=spawn_type,
+            single_stage=2 if command is not None else task_cfg.single_stage)
+        task = FallRecoveryTask(cfg)
+        m = EpisodeMetrics(n, task.leg_idx, task.spec.success_height, task.spec.fall_height,
+                           unactuated_steps=task.unactuated_steps)
+        run_policy(ac, task, task.max_steps, as_teacher=as_teacher, metrics=m)
+        task.backend.close()
+        per_env_all.append(m.result())
+        remaining -= n
+        round_ += 1
+    per_env = {k: np.concatenate([r[k] for r in per_env_all]) for k in per_env_all[0]}
+    out = summarize(per_env)
+    from .config import POSES
+    if pose is None:
+        idx = np.concatenate([np.arange(len(r["success"])) for r in per_env_all])
+        out["per_pose_success"] = {p: float(100 * per_env["success"][idx % 4 == i].mean())
+                                   for i, p in enumerate(POSES) if np.any(idx % 4 == i)}
+    out.update({"backend": backend, "terrain": terrain, "seed": seed, "command": command,
+                "randomized": randomize})
+    return out
+
+
+def evaluate_checkpoint(path, backend="mujoco", terrain="flat", episodes=200, seed=12345, pose=None,
+                        command=None, num_envs=200, randomize=True):
+    import baselines
+    ac, task_cfg, _, d = policy_from_checkpoint(path)
+    as_teacher = baselines.METHODS[d["method"]].eval_as_teacher if d["method"] in baselines.METHODS else False
+    res = evaluate(ac, task_cfg, backend, terrain, episodes, seed, pose, command, num_envs,
+                   as_teacher=as_teacher, randomize=randomize)
+    res.update({"checkpoint": str(path), "method": d["method"],
+                "iteration": int(d["state"].get("iteration", 0))})
+    return res

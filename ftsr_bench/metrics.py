@@ -1,0 +1,75 @@
+"""Evaluation metrics, accumulated per environment over one episode (numpy).
+
+| metric   | definition                                                                     |
+|----------|--------------------------------------------------------------------------------|
+| success  | base height rose above h_succ and never dropped below h_fall afterwards        |
+| E_feet   | sum over wheels/feet of squared displacement (cm^2) per step after standing,   |
+|          | divided by (standing steps + 1) (HoST's definition)                             |
+| E_smth   | mean over actuated steps of sum_j (q_t - 2 q_{t-1} + q_{t-2})^2 * 180/pi,       |
+|          | the true second difference (HoST's code takes a first difference), leg joints  |
+| E_engy   | sum_j |qdot_j| |tau_j| * dt per step before standing (mean over those steps)    |
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+class EpisodeMetrics:
+    def __init__(self, num_envs, leg_idx, h_succ, h_fall, dt=0.02, unactuated_steps=30):
+        n = num_envs
+        self.leg_idx, self.h_succ, self.h_fall, self.dt = leg_idx, h_succ, h_fall, dt
+        self.unactuated = unactuated_steps
+        self.stood = np.zeros(n, bool)
+        self.fell_after = np.zeros(n, bool)
+        self.t = np.zeros(n, np.int64)
+        self.feet_sum = np.zeros(n)
+        self.stand_steps = np.zeros(n)
+        self.smth_sum = np.zeros(n)
+        self.smth_steps = np.zeros(n)
+        self.engy_sum = np.zeros(n)
+        self.pre_steps = np.zeros(n)
+        self.q1 = self.q2 = None
+        self.last_feet = None
+
+    def update(self, height, joint_pos, joint_vel, joint_torque, foot_pos):
+        """One policy step of every env (call before any reset of that env)."""
+        q = joint_pos[:, self.leg_idx]
+        self.t += 1
+        actuated = self.t > self.unactuated
+        if self.q2 is not None:
+            d2 = np.sum((q - 2 * self.q1 + self.q2) ** 2, -1) * 180.0 / np.pi
+            m = actuated & (self.t > self.unactuated + 2)
+            self.smth_sum += np.where(m, d2, 0.0)
+            self.smth_steps += m
+        self.q2, self.q1 = self.q1, q.copy()
+        standing_before = self.stood.copy()
+        pre = actuated & ~standing_before
+        self.engy_sum += np.where(pre, np.sum(np.abs(joint_vel) * np.abs(joint_torque), -1) * self.dt, 0.0)
+        self.pre_steps += pre
+        if self.last_feet is not None:
+            disp = np.sum(((foot_pos - self.last_feet) * 100.0) ** 2, axis=(-1, -2))
+            self.feet_sum += np.where(standing_before, disp, 0.0)
+            self.stand_steps += standing_before
+        self.last_feet = foot_pos.copy()
+        self.fell_after |= standing_before & (height < self.h_fall)
+        self.stood |= height > self.h_succ
+
+    def result(self):
+        succ = self.stood & ~self.fell_after
+        return {
+            "success": succ,
+            "e_feet": self.feet_sum / (self.stand_steps + 1),
+            "e_smth": self.smth_sum / np.maximum(self.smth_steps, 1),
+            "e_engy": self.engy_sum / np.maximum(self.pre_steps, 1),
+            "stood": self.stood.copy(),
+        }
+
+
+def summarize(per_env: dict, ids=None) -> dict:
+    """Success rate (%) over all episodes; motion metrics over the successful ones."""
+    succ = per_env["success"] if ids is None else per_env["success"][ids]
+    out = {"success_rate": float(100.0 * succ.mean()) if len(succ) else 0.0, "episodes": int(len(succ))}
+    for k in ("e_feet", "e_smth", "e_engy"):
+        v = per_env[k] if ids is None else per_env[k][ids]
+        out[k] = float(v[succ].mean()) if succ.any() else None
+    return out

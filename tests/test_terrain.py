@@ -1,0 +1,73 @@
+import numpy as np
+import pytest
+
+from ftsr_bench import terrain as T
+from ftsr_bench.terrain import Terrain
+
+
+def _tile_centre(t, ttype, level):
+    k = t.types.index(ttype) * t.levels + level
+    return t.tile_centres()[k]
+
+
+def test_flat_and_centres():
+    t = Terrain.make("flat", levels=2)
+    assert t.is_flat and t.num_tiles == 2
+    assert np.allclose(t.height_at(np.array([0.3, -5.0]), np.array([1.0, 2.0])), 0.0)
+    pts, idx = t.spawn_points(5)
+    assert np.allclose(pts[:, :2], t.tile_centres()[idx]) and list(idx) == [0, 1, 0, 1, 0]
+
+
+def test_slope_formula():
+    t = Terrain.make("mixed", levels=4)
+    for level in range(4):
+        d = (level + 1) / 4
+        cx, cy = _tile_centre(t, "slope", level)
+        dx = np.array([-1.5, -0.5, 0.0, 0.7, 1.9])
+        h = t.height_at(cx + dx, np.full(5, cy + 0.3))
+        assert np.allclose(h, np.tan(np.deg2rad(20 * d)) * dx, atol=1e-9)
+    assert np.rad2deg(np.arctan(np.max(np.abs(np.diff(t.heights, axis=0))) / t.resolution)) <= 20 + 1e-6
+
+
+def test_steps_formula():
+    t = Terrain.make("steps", levels=2)
+    cx, cy = _tile_centre(t, "steps", 1)
+    hs = 0.12
+    assert np.isclose(t.height_at(cx, cy), 6 * hs)                   # top platform
+    assert np.isclose(t.height_at(cx + 0.25 + 0.15, cy), 5 * hs)     # first step down
+    assert np.isclose(t.height_at(cx, cy - (0.25 + 0.3 + 0.15)), 4 * hs)
+    assert np.isclose(t.height_at(cx + 3.0, cy), 0.0)                # beyond the pyramid
+    jumps = np.abs(np.diff(t.heights, axis=0))
+    assert jumps.max() <= hs + 1e-9
+
+
+def test_discrete_and_rough_bounds():
+    t = Terrain.make("mixed", levels=4, seed=3)
+    for ttype, bound in (("discrete", (0.0, 0.12)), ("rough", (-0.03, 0.03))):
+        for level in range(4):
+            d = (level + 1) / 4
+            cx, cy = _tile_centre(t, ttype, level)
+            xs, ys = np.meshgrid(np.linspace(cx - 3, cx + 3, 40), np.linspace(cy - 3, cy + 3, 40))
+            h = t.height_at(xs, ys)
+            assert h.min() >= bound[0] * d - 1e-9 and h.max() <= bound[1] * d + 1e-9
+            assert h.std() > 0
+    # discrete blocks are flat inside one 0.4 m block
+    cx, cy = _tile_centre(t, "discrete", 3)
+    bx = np.floor((cx - 1.0 - (cx - 4.0)) / 0.4) * 0.4 + (cx - 4.0)
+    hh = t.height_at(np.array([bx + 0.05, bx + 0.2, bx + 0.34]), np.full(3, cy + 0.01 + np.floor(0.01 / 0.4)))
+    assert np.ptp(hh) < 1e-9
+
+
+def test_bilinear_exact_on_grid():
+    t = Terrain.make("rough", levels=1, seed=1)
+    i, j = np.array([10, 55, 120]), np.array([3, 77, 140])
+    x, y = t.origin[0] + i * t.resolution, t.origin[1] + j * t.resolution
+    assert np.allclose(t.height_at(x, y), t.heights[i, j])
+
+
+def test_bad_terrain_name():
+    with pytest.raises(ValueError, match="valid choices: flat, slope, steps, discrete, rough, mixed"):
+        Terrain.make("lava")
+    with pytest.raises(ValueError, match="out of range"):
+        Terrain.make("flat", levels=0)
+    assert T.TERRAIN_NAMES[-1] == "mixed"
