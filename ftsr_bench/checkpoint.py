@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import io
 import os
 from pathlib import Path
 
@@ -53,10 +55,15 @@ def save(path, method: str, task_cfg: TaskConfig, ppo_cfg: PPOConfig, learner_st
                       "iteration": learner_state["iteration"]}
     else:
         d["state"] = learner_state
+    # the payload is itself a torch file; its SHA-256 travels beside it so that any changed
+    # byte is detected (torch's zip reader does not check CRCs)
+    buf = io.BytesIO()
+    torch.save(d, buf)
+    payload = buf.getvalue()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    torch.save(d, tmp)
+    torch.save({"format": FORMAT, "sha256": hashlib.sha256(payload).hexdigest(), "payload": payload}, tmp)
     tmp.replace(path)
 
 
@@ -65,12 +72,22 @@ def load(path):
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"checkpoint {str(path)!r} does not exist")
-    try:
-        d = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # noqa: BLE001 - any unpickling failure means the same to the user
+    def corrupt(e):
         first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        raise CheckpointError(f"checkpoint {str(path)!r} is corrupt or not an ftsr-bench checkpoint "
-                              f"({first[:160]})") from None
+        return CheckpointError(f"checkpoint {str(path)!r} is corrupt or not an ftsr-bench checkpoint "
+                               f"({first[:160]})")
+    try:
+        outer = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # noqa: BLE001 - any unpickling failure means the same to the user
+        raise corrupt(e) from None
+    if not isinstance(outer, dict) or outer.get("format") != FORMAT or not isinstance(outer.get("payload"), bytes):
+        raise CheckpointError(f"checkpoint {str(path)!r} is not an ftsr-bench checkpoint (expected format {FORMAT!r})")
+    if hashlib.sha256(outer["payload"]).hexdigest() != outer.get("sha256"):
+        raise CheckpointError(f"checkpoint {str(path)!r} is corrupt: its SHA-256 does not match (tampered or truncated)")
+    try:
+        d = torch.load(io.BytesIO(outer["payload"]), map_location="cpu", weights_only=True)
+    except Exception as e:  # noqa: BLE001
+        raise corrupt(e) from None
     if not isinstance(d, dict) or d.get("format") != FORMAT:
         raise CheckpointError(f"checkpoint {str(path)!r} is not an ftsr-bench checkpoint "
                               f"(format {d.get('format') if isinstance(d, dict) else type(d).__name__!r}, "

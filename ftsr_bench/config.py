@@ -47,6 +47,8 @@ class TaskConfig:
     curriculum: ForceCurriculumConfig = field(default_factory=ForceCurriculumConfig)
     single_stage: int | None = None      # `no_swr`: only r^w (stage 2)
     allow_stage_regression: bool = False
+    force_target: str = "final"          # h_cmd of Eq. 4: "final" (h3, as the authors' release)
+                                         # or "stage" (the current stage's target height)
     force_gate_mg: float = 0.35          # stage 1 -> 2 needs mean force < 0.35 m g
     relative_actions: bool = False       # HoST: target = q + beta * scale * a
     action_clip: float = 4.0
@@ -73,6 +75,8 @@ class TaskConfig:
             bad("pose", self.pose, ", ".join(POSES))
         if self.assist not in ASSIST_MODES:
             bad("assist", self.assist, ", ".join(ASSIST_MODES))
+        if self.force_target not in ("final", "stage"):
+            bad("force_target", self.force_target, "final, stage")
         if not 1 <= self.num_envs <= 65536:
             bad("num_envs", self.num_envs, "1..65536")
         if not 0.0 <= self.student_fraction <= 1.0:

@@ -93,6 +93,7 @@ class FallRecoveryTask:
                                       single_stage=cfg.single_stage)
         self.curriculum = ForceCurriculum(cfg.curriculum) if cfg.assist == "curriculum" else None
         self.iteration = 0
+        self.sim_failures = 0
         self.max_steps = int(round(cfg.episode_s / POLICY_DT))
         self.unactuated_steps = int(round(cfg.unactuated_s / POLICY_DT))
         self.idle_steps = int(round(cfg.idle_s / POLICY_DT))
@@ -248,8 +249,8 @@ class FallRecoveryTask:
         elif c.assist == "curriculum":
             f, t = self.curriculum.wrench(self.proj_g[:, 2])
         else:
-            f, t = assist_wrench(self.height, np.full(n, self.schedule.h_cmd), self.state.base_quat,
-                                 self.iteration, c.force)
+            h_cmd = self.schedule.heights[-1] if c.force_target == "final" else self.schedule.h_cmd
+            f, t = assist_wrench(self.height, np.full(n, h_cmd), self.state.base_quat, self.iteration, c.force)
         off = self.t < self.unactuated_steps
         f[off] = 0.0
         t[off] = 0.0
@@ -279,7 +280,15 @@ class FallRecoveryTask:
         lying = s.trunk_contact & (self.height < sp.stage_heights[0])
         self.idle = np.where(lying, self.idle + 1, 0)
         terminated = self.idle > self.idle_steps
-        truncated = (self.t >= self.max_steps) & ~terminated
+        if c.standing_reset:   # walking warm start: a fall ends the episode at once
+            terminated |= (self.t > self.unactuated_steps) & (self.height < sp.stage_heights[0])
+        # a simulation that blew up (non-finite or absurd state) is ended without penalty
+        blown = ~np.isfinite(self.height) | (self.height < -1.0) | (self.height > 10.0) | \
+            (np.abs(s.joint_vel).max(-1) > 1e3)
+        if np.any(blown):
+            self._fix_blown(blown)
+        truncated = (self.t >= self.max_steps) & ~terminated | blown
+        terminated &= ~blown
         # rewards
         qacc = (s.joint_vel - self.last_qvel) / POLICY_DT
         self.last_qvel[:] = s.joint_vel
@@ -331,6 +340,18 @@ class FallRecoveryTask:
         obs["history"] = self.history.reshape(n, -1).copy()
         self.obs = obs
         return obs, reward, terminated, truncated, info
+
+    def _fix_blown(self, blown):
+        """Replace non-finite state rows so rewards and observations stay finite; the env is
+        reset at the end of this step (reported as a time-out)."""
+        s = self.state
+        self.sim_failures += int(blown.sum())
+        for f in ("base_pos", "base_lin_vel", "base_ang_vel", "joint_pos", "joint_vel", "joint_torque",
+                  "contact_forces", "foot_pos"):
+            v = getattr(s, f)
+            v[blown] = 0.0
+        s.base_quat[blown] = (1.0, 0.0, 0.0, 0.0)
+        self._refresh_derived()
 
     # -- training hooks -----------------------------------------------------------------------
     def end_rollout(self, iteration: int | None = None) -> dict:

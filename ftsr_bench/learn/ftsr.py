@@ -57,7 +57,7 @@ class TaskPPO(PPO):
         rollout = self.task.end_rollout(self.iteration)
         n = max(self._n_steps, 1)
         stats.update({f"reward/{k}": v / n for k, v in self._term_sums.items()})
-        stats.update({"cost/force": self._cost_sum[0] / n, "cost/torque": self._cost_sum[1] / n,
+        stats.update({"sim_failures": self.task.sim_failures, "cost/force": self._cost_sum[0] / n, "cost/torque": self._cost_sum[1] / n,
                       "height/mean": self._height_sum / n, "success_proxy": self._succ_sum / n,
                       "force/mean_N": rollout["mean_force"], "stage": rollout["stage"],
                       "frac_above_h1": rollout["frac_above_h1"], "frac_above_h2": rollout["frac_above_h2"],

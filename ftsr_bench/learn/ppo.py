@@ -66,10 +66,13 @@ class PPO:
         self.policy = ActorCritic(self.dims, self.action_dim, hidden, enc_hidden,
                                   self.num_reward_heads + self.num_costs, cfg.teacher_student,
                                   cfg.latent_dim, cfg.init_std, cfg.min_std, cfg.normalize_obs).to(self.device)
-        student = set(self.policy.student_encoder.parameters()) if self.policy.ts else set()
-        self.optimizer = torch.optim.Adam([p for p in self.policy.parameters() if p not in student],
-                                          lr=cfg.learning_rate)
-        self.student_optimizer = (torch.optim.Adam(list(student), lr=cfg.student_lr) if student else None)
+        # E_s has its own optimizer (Algorithm 1: MSE epochs after the PPO update); lists, not
+        # sets, so the parameter order (and so a resumed optimizer state) is deterministic
+        student = list(self.policy.student_encoder.parameters()) if self.policy.ts else []
+        sid = {id(p) for p in student}
+        self.rl_params = [p for p in self.policy.parameters() if id(p) not in sid]
+        self.optimizer = torch.optim.Adam(self.rl_params, lr=cfg.learning_rate)
+        self.student_optimizer = torch.optim.Adam(student, lr=cfg.student_lr) if student else None
         self.lr = cfg.learning_rate
         self.iteration = 0
         self.total_steps = 0
@@ -230,7 +233,8 @@ class PPO:
                 loss = surrogate + cfg.value_coef * value_loss - cfg.entropy_coef * entropy
                 self.optimizer.zero_grad(set_to_none=True)
                 loss.backward()
-                torch.nn.utils.clip_grad_norm_(self.policy.parameters(), cfg.max_grad_norm)
+                # clip the RL parameters only: E_s keeps gradients of its own MSE step
+                torch.nn.utils.clip_grad_norm_(self.rl_params, cfg.max_grad_norm)
                 self.optimizer.step()
                 stats["loss/surrogate"] += surrogate.item()
                 stats["loss/value"] += value_loss.item()

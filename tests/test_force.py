@@ -1,0 +1,83 @@
+import numpy as np
+import pytest
+
+from ftsr_bench.force import (ForceCurriculum, ForceCurriculumConfig, ForceGuidanceConfig,
+                              assist_costs, assist_wrench, upright_rotation_vector)
+from ftsr_bench.rotations import quat_from_euler
+
+CFG = ForceGuidanceConfig(f_max=400.0, mu=8.0, t_max=10.0, t_tag=300)
+UP = np.array([[1.0, 0, 0, 0]])
+
+
+def test_zero_at_or_above_h_cmd():
+    f, t = assist_wrench(np.array([0.6, 0.7, 1.0]), np.array([0.6, 0.6, 0.6]), np.repeat(UP, 3, 0), 0, CFG)
+    assert np.all(f == 0) and np.all(t == 0)
+
+
+def test_k_at_zero_height():
+    f, _ = assist_wrench(np.array([0.0]), np.array([0.4]), UP, 0, CFG)
+    assert np.isclose(f[0, 2], 400.0 * (1 - np.exp(-8.0 * 0.4)))
+    assert np.allclose(f[0, :2], 0.0)
+
+
+def test_time_factor_schedule():
+    h, hc = np.array([0.1]), np.array([0.4])
+    k = 1 - np.exp(-8.0 * 0.3)
+    for it, s in ((0, 1.0), (150, 0.5), (300, 0.0), (1000, 0.0)):
+        f, t = assist_wrench(h, hc, UP, it, CFG)
+        assert np.isclose(f[0, 2], 400 * k * s)
+
+
+def test_torque_zero_upright_and_yaw_free():
+    q = quat_from_euler(np.zeros(1), np.zeros(1), np.array([1.2]))   # pure yaw: upright
+    _, t = assist_wrench(np.array([0.1]), np.array([0.4]), q, 0, CFG)
+    assert np.allclose(t, 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("roll,pitch", [(0.7, 0.0), (0.0, -1.2), (0.4, 0.5), (-1.5, 0.2)])
+def test_torque_tilted(roll, pitch):
+    q = quat_from_euler(np.array([roll]), np.array([pitch]), np.array([0.3]))
+    h, hc = np.array([0.2]), np.array([0.6])
+    _, t = assist_wrench(h, hc, q, 0, CFG)
+    from ftsr_bench.rotations import body_z_axis
+    bz = body_z_axis(q)[0]
+    tilt = np.arccos(bz[2])
+    k = 1 - np.exp(-8.0 * 0.4)
+    assert np.isclose(np.linalg.norm(t[0]), k * 1.0 * 10.0 * tilt)
+    assert abs(t[0, 2]) < 1e-12                           # horizontal axis: yaw never assisted
+    # rotating about that axis by the tilt brings the body z axis onto world z
+    axis = t[0] / np.linalg.norm(t[0])
+    c, s = np.cos(tilt), np.sin(tilt)
+    rotated = bz * c + np.cross(axis, bz) * s + axis * np.dot(axis, bz) * (1 - c)
+    assert np.allclose(rotated, [0, 0, 1], atol=1e-9)
+
+
+def test_upside_down_uses_body_y():
+    q = quat_from_euler(np.array([np.pi]), np.zeros(1), np.zeros(1))
+    w = upright_rotation_vector(q)
+    assert np.isclose(np.linalg.norm(w), np.pi)
+    assert np.allclose(np.abs(w[0] / np.pi), [0, 1, 0], atol=1e-9)
+
+
+def test_costs():
+    f = np.array([[0, 0, 200.0]])
+    t = np.array([[3.0, 4.0, 0.0]])
+    assert np.allclose(assist_costs(f, t, CFG), [[0.5, 0.5]])
+
+
+def test_host_curriculum_law():
+    c = ForceCurriculum(ForceCurriculumConfig(f_start=100.0, f_step=20.0, success_height=0.65))
+    f, t = c.wrench(np.array([-0.95, -0.5]))
+    assert np.allclose(f[:, 2], [100.0, 0.0]) and np.all(t == 0)   # only while nearly upright
+    c.on_reset(np.array([0.7, 0.66]))
+    assert c.force == 80.0 and np.isclose(c.rescale, 0.98)
+    c.on_reset(np.array([0.2, 0.3]))
+    assert c.force == 80.0
+    for _ in range(10):
+        c.on_reset(np.array([0.9]))
+    assert c.force == 0.0
+
+
+def test_config_validation():
+    with pytest.raises(ValueError, match="t_tag"):
+        ForceGuidanceConfig(t_tag=0)

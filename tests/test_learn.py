@@ -1,0 +1,167 @@
+import dataclasses
+import pickle
+
+import numpy as np
+import pytest
+import torch
+
+import baselines
+from ftsr_bench import checkpoint
+from ftsr_bench.learn.config import PPOConfig
+from ftsr_bench.learn.ppo import gae, standardize
+
+
+def test_gae_against_reference_loop():
+    rng = np.random.default_rng(0)
+    T, N, gamma, lam = 30, 5, 0.99, 0.95
+    r = rng.normal(size=(T, N))
+    v = rng.normal(size=(T, N))
+    nv = rng.normal(size=(T, N))
+    term = rng.random((T, N)) < 0.1
+    trunc = (rng.random((T, N)) < 0.1) & ~term
+    v_final = rng.normal(size=(T, N))
+    # time-out bootstrapping as the learner applies it
+    r_boot = r + gamma * v_final * trunc
+    done = term | trunc
+    adv, ret = gae(*(torch.tensor(x) for x in (r_boot, v, nv, done.astype(float))), gamma, lam)
+    # plain reference: per env, episode by episode
+    ref = np.zeros((T, N))
+    for n in range(N):
+        a = 0.0
+        for t in reversed(range(T)):
+            if term[t, n]:
+                delta, a = r[t, n] - v[t, n], 0.0
+            elif trunc[t, n]:
+                delta, a = r[t, n] + gamma * v_final[t, n] - v[t, n], 0.0
+            else:
+                delta = r[t, n] + gamma * nv[t, n] - v[t, n]
+            a = delta + gamma * lam * a
+            ref[t, n] = a
+    assert np.allclose(adv.numpy(), ref)
+    assert np.allclose(ret.numpy(), ref + v)
+
+
+def _small_learner(method="ftsr", num_envs=8, seed=0, **ppo):
+    from ftsr_bench.train import build, configs_for
+    m = baselines.get(method)
+    task_cfg, ppo_cfg = configs_for(m, "wheeled_biped", "mujoco", "flat", num_envs, 10, seed)
+    ppo_cfg = dataclasses.replace(ppo_cfg, num_steps=8, **ppo)
+    return build(m, task_cfg, ppo_cfg, seed)
+
+
+def test_mixed_advantage_formula():
+    env, ftsr = _small_learner()
+    g = ftsr.cfg.gamma
+    T, N = 3, 4
+    rng = np.random.default_rng(1)
+    b = {"adv_r": torch.tensor(rng.normal(size=(T, N, 1))), "adv_c": torch.tensor(rng.normal(size=(T, N, 2))),
+         "ret_c": torch.tensor(rng.uniform(0, 50, size=(T, N, 2))), "costs": torch.ones(T, N, 2)}
+    got = ftsr.combine_advantages(b)
+    ar, ac, jc = b["adv_r"][..., 0].numpy(), b["adv_c"].numpy(), b["ret_c"].numpy()
+    std = lambda x: (x - x.mean()) / (x.std(ddof=1) + 1e-8)  # noqa: E731
+    want = std(ar) - sum(0.001 * (jc[..., i] + std(ac[..., i]) / (1 - g)) for i in range(2))
+    assert np.allclose(got.numpy(), want)
+    # after t_tag the costs are zero: A_bar = std(A_r)
+    b["costs"] = torch.zeros(T, N, 2)
+    assert np.allclose(ftsr.combine_advantages(b).numpy(), std(ar))
+    assert ftsr.num_costs == 2 and ftsr.policy.critics.__len__() == 3
+
+
+def test_routing_gradients_and_student_mse():
+    env, ftsr = _small_learner()
+    b = ftsr.collect()
+    obs = {k: v.reshape(-1, *v.shape[2:]) for k, v in b["obs"].items()}
+    assert obs["is_student"].sum() == 2 * 8     # 1/4 of 8 envs, 8 steps, by env group
+    # shuffle rows: the env-group flag travels with its row
+    perm = torch.randperm(obs["policy"].shape[0])
+    o = {k: v[perm] for k, v in obs.items()}
+    ac = ftsr.policy
+    ac.zero_grad()
+    mean, std, values = ac(o)
+    (mean.sum() + values.sum()).backward()          # any RL loss
+    assert ac.teacher_encoder[0].weight.grad.abs().sum() > 0
+    assert ac.student_encoder[0].weight.grad is None or ac.student_encoder[0].weight.grad.abs().sum() == 0
+    # critic receives a detached latent: values alone give E_t no gradient
+    ac.zero_grad()
+    ac(o)[2].sum().backward()
+    assert ac.teacher_encoder[0].weight.grad is None or ac.teacher_encoder[0].weight.grad.abs().sum() == 0
+    # students act on the student latent
+    z, z_t, z_s = ac.latents(o)
+    st = o["is_student"]
+    assert torch.allclose(z[st], z_s[st]) and torch.allclose(z[~st], z_t[~st])
+    # E_s regresses the detached teacher latent: the MSE falls on fixed data
+    losses = [ftsr.update_student(obs)["loss/student_mse"] for _ in range(6)]
+    assert losses[-1] < 0.5 * losses[0]
+
+
+def test_resume_is_bit_exact(tmp_path):
+    from ftsr_bench.train import save_checkpoint
+    env, a = _small_learner(seed=3)
+    a.iterate()
+    m = baselines.get("ftsr")
+    save_checkpoint(a, m, env.cfg, a.cfg, tmp_path / "c.pt")
+    s1 = a.iterate()
+    w1 = {k: v.clone() for k, v in a.policy.state_dict().items()}
+    d, task_cfg, ppo_cfg = checkpoint.load(tmp_path / "c.pt")
+    from ftsr_bench.train import build
+    env2, b = build(m, task_cfg, ppo_cfg, 99)    # a different seed: everything must come from the file
+    b.load_state_dict(d["state"])
+    env2.task.load_full_state(d["extra"]["env_state"])
+    b.obs = b._groups(None, {"groups": env2.task.obs, "is_student": env2.task.is_student})
+    s2 = b.iterate()
+    for k, v in b.policy.state_dict().items():
+        assert torch.equal(v, w1[k]), k
+    for k in ("loss/surrogate", "loss/value", "height/mean", "reward/mean_step"):
+        assert s1[k] == s2[k], k
+
+
+def test_tampered_and_foreign_checkpoints_refused(tmp_path):
+    env, a = _small_learner()
+    from ftsr_bench.train import save_checkpoint
+    p = tmp_path / "c.pt"
+    save_checkpoint(a, baselines.get("ftsr"), env.cfg, a.cfg, p)
+    checkpoint.load(p)   # fine
+    raw = bytearray(p.read_bytes())
+    raw[len(raw) // 2: len(raw) // 2 + 64] = b"\x00" * 64
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(bytes(raw))
+    with pytest.raises(checkpoint.CheckpointError, match="corrupt"):
+        checkpoint.load(bad)
+
+    class Evil:
+        def __reduce__(self):
+            return (print, ("pwned",))
+    evil = tmp_path / "evil.pt"
+    torch.save({"format": "ftsr-bench/1", "x": Evil()}, evil)
+    with pytest.raises(checkpoint.CheckpointError):
+        checkpoint.load(evil)
+    foreign = tmp_path / "foreign.pt"
+    torch.save({"model": torch.zeros(3)}, foreign)
+    with pytest.raises(checkpoint.CheckpointError, match="not an ftsr-bench checkpoint"):
+        checkpoint.load(foreign)
+    plain = tmp_path / "plain.pkl"
+    plain.write_bytes(pickle.dumps([1, 2, 3]))
+    with pytest.raises(checkpoint.CheckpointError):
+        checkpoint.load(plain)
+
+
+def test_std_cannot_go_negative_or_underflow():
+    env, a = _small_learner()
+    with torch.no_grad():
+        a.policy.log_std.fill_(-50.0)
+    assert torch.all(a.policy.std() >= a.cfg.min_std - 1e-7)
+
+
+def test_every_method_builds():
+    for name in baselines.METHODS:
+        env, learner = _small_learner(name, num_envs=4)
+        stats = learner.iterate()
+        assert np.isfinite(stats["loss/value"]), name
+    assert set(baselines.METHODS) >= {"ftsr", "force_curriculum", "no_force_guidance", "force_0p02", "no_swr",
+                                      "no_teacher_student", "rma_teacher", "host", "no_force"}
+
+
+def test_config_validation():
+    with pytest.raises(ValueError, match="network"):
+        PPOConfig(network="huge")
+    assert standardize(torch.tensor([1.0, 3.0])).tolist() == pytest.approx([-0.7071, 0.7071], abs=1e-3)

@@ -1,0 +1,49 @@
+import numpy as np
+
+from ftsr_bench.metrics import EpisodeMetrics, summarize
+
+
+def run(heights, feet=None, q=None):
+    n = 1
+    m = EpisodeMetrics(n, np.arange(2), h_succ=0.65, h_fall=0.30, unactuated_steps=0)
+    for t, h in enumerate(heights):
+        qq = np.zeros((1, 2)) if q is None else q[t][None]
+        fp = np.zeros((1, 2, 3)) if feet is None else feet[t][None]
+        m.update(np.array([h]), qq, np.ones((1, 2)), np.ones((1, 2)), fp)
+    return m.result()
+
+
+def test_rise_is_success():
+    r = run([0.1, 0.2, 0.5, 0.7, 0.72, 0.71])
+    assert r["success"][0]
+
+
+def test_rise_then_fall_is_failure():
+    r = run([0.1, 0.5, 0.7, 0.72, 0.4, 0.25, 0.2])
+    assert r["stood"][0] and not r["success"][0]
+
+
+def test_never_rise():
+    assert not run([0.1, 0.2, 0.3, 0.6])["success"][0]
+
+
+def test_feet_smoothness_energy():
+    # feet move 1 cm per step (x) after standing at step 2 (0-based)
+    heights = [0.2, 0.3, 0.7, 0.7, 0.7]
+    feet = [np.array([[0.01 * t, 0, 0], [0, 0, 0]]) for t in range(5)]
+    q = [np.array([0.0, 0.0]), np.array([0.1, 0.0]), np.array([0.3, 0.0]), np.array([0.6, 0.0]),
+         np.array([1.0, 0.0])]
+    r = run(heights, feet, q)
+    # standing from step index 3 on (stood is set at the end of step 2): 2 steps with 1 cm^2 each
+    assert np.isclose(r["e_feet"][0], 2 * 1.0 / (2 + 1))
+    # second differences: 0.1, 0.1, 0.1 rad at steps 2, 3, 4 -> (0.01 * 180 / pi) each
+    assert np.isclose(r["e_smth"][0], 0.01 * 180 / np.pi)
+    # energy |qdot| |tau| dt summed over 2 joints, per pre-standing step
+    assert np.isclose(r["e_engy"][0], 2 * 1.0 * 0.02)
+
+
+def test_summary_over_successes():
+    per = {"success": np.array([True, False, True, True]), "e_feet": np.array([1.0, 100.0, 3.0, 2.0]),
+           "e_smth": np.zeros(4), "e_engy": np.ones(4)}
+    s = summarize(per)
+    assert s["success_rate"] == 75.0 and s["episodes"] == 4 and np.isclose(s["e_feet"], 2.0)

@@ -1,0 +1,84 @@
+import numpy as np
+import pytest
+
+from ftsr_bench.rewards import TABLE_II, TERMS, RewardInputs, RewardTable, StageSchedule
+
+
+def make_inputs(**kw):
+    n = 1
+    base = dict(lin_vel_body=np.zeros((n, 3)), ang_vel_body=np.zeros((n, 3)), commands=np.zeros((n, 3)),
+                proj_gravity=np.array([[0, 0, -1.0]]), torque=np.zeros((n, 8)), joint_acc=np.zeros((n, 8)),
+                joint_vel=np.zeros((n, 8)), joint_pos_leg_err=np.zeros((n, 6)), action=np.zeros((n, 8)),
+                last_action=np.zeros((n, 8)), last_last_action=np.zeros((n, 8)), height=np.array([0.4]),
+                h_cmd=np.array([0.4]), terminated=np.array([False]), feet_y_body=np.array([[0.175, -0.175]]),
+                leg_left=np.zeros((n, 3)), leg_right_mirrored=np.zeros((n, 3)),
+                feet_contact=np.array([[True, True]]), feet_force_z=np.array([271.4]), weight=271.4)
+    base.update(kw)
+    return RewardInputs(**base)
+
+
+CASES = {
+    "lin_vel": (dict(lin_vel_body=np.array([[0.5, 0.1, 0]]), commands=np.array([[0.8, 0, 0]])),
+                np.exp(-8.3 * (0.09 + 0.01))),
+    "ang_vel": (dict(ang_vel_body=np.array([[0, 0, 0.2]]), commands=np.array([[0, 0, -0.3]])), np.exp(-8.3 * 0.25)),
+    "orientation": (dict(proj_gravity=np.array([[0.6, 0.0, -0.8]])), 0.6),
+    "torques": (dict(torque=np.full((1, 8), 2.0)), 32.0),
+    "dof_acc": (dict(joint_acc=np.full((1, 8), 10.0)), 800.0),
+    "dof_vel": (dict(joint_vel=np.full((1, 8), 0.5)), 2.0),
+    "action_rate": (dict(action=np.full((1, 8), 1.0), last_action=np.full((1, 8), 0.5)), 2.0),
+    "action_smooth": (dict(action=np.full((1, 8), 1.0), last_action=np.full((1, 8), 0.5),
+                           last_last_action=np.full((1, 8), 0.5)), 2.0),
+    "dof_pos": (dict(joint_pos_leg_err=np.full((1, 6), 0.1)), 0.06),
+    "dof_energy": (dict(joint_vel=np.full((1, 8), 2.0), torque=np.full((1, 8), 3.0)), 288.0),
+    "base_height": (dict(height=np.array([0.3]), h_cmd=np.array([0.6])), np.exp(-8.3 * 0.09)),
+    "termination": (dict(terminated=np.array([True])), 1.0),
+    "feet_distance": (dict(feet_y_body=np.array([[0.3, -0.2]])), 0.15),
+    "leg_bias": (dict(leg_left=np.array([[0.3, 0.4, 0.0]]), leg_right_mirrored=np.zeros((1, 3))), 0.5),
+    "no_fly": (dict(feet_contact=np.array([[False, False]])), 1.0),
+    "wheel_force": (dict(feet_force_z=np.array([135.7])), np.exp(-8.3 * 0.25)),
+}
+
+
+def test_every_term_registered_and_weighted():
+    assert set(TERMS) == set(TABLE_II) == set(CASES)
+    assert len(TERMS) == 16
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_term_on_crafted_state(name):
+    kw, expected = CASES[name]
+    assert np.isclose(TERMS[name](make_inputs(**kw))[0], expected, rtol=1e-3)
+
+
+def test_weights_per_stage_and_dt():
+    table = RewardTable(dt=0.02)
+    x = make_inputs(proj_gravity=np.array([[0.6, 0.0, -0.8]]), terminated=np.array([True]))
+    for stage, (w_or, w_te) in enumerate(((-2.6, -200), (-2.8, -100), (-10.0, -500))):
+        _, terms = table.compute(x, np.array([stage]))
+        assert np.isclose(terms["orientation"][0], w_or * 0.6 * 0.02)
+        assert np.isclose(terms["termination"][0], w_te * 0.02)
+    _, t0 = table.compute(make_inputs(lin_vel_body=np.array([[0.8, 0, 0]])), np.array([0]))
+    assert t0["lin_vel"][0] == 0.0          # inactive in r^u
+    _, t2 = table.compute(make_inputs(), np.array([2]))
+    assert np.isclose(t2["lin_vel"][0], 7.0 * 0.02) and t2["wheel_force"][0] == 0.0
+
+
+def test_stage_schedule_two_thirds_rule():
+    s = StageSchedule((0.4, 0.6, 0.75), force_gate=95.0)
+    assert s.stage == 0 and s.h_cmd == 0.4
+    assert s.update(0.60, 0.0, 300.0) == 0          # not above 2/3 yet
+    assert s.update(0.70, 0.9, 300.0) == 1          # one stage at a time
+    assert s.h_cmd == 0.6
+    assert s.update(0.9, 0.8, 120.0) == 1          # force gate: mean force must be < 0.35 m g
+    assert s.update(0.9, 0.8, 50.0) == 2 and s.h_cmd == 0.75
+    assert s.update(0.0, 0.0, 400.0) == 2          # monotone by default
+    r = StageSchedule((0.4, 0.6, 0.75), force_gate=95.0, allow_regression=True)
+    r.update(0.9, 0.0, 0.0)
+    assert r.update(0.1, 0.0, 0.0) == 0
+    single = StageSchedule((0.4, 0.6, 0.75), 95.0, single_stage=2)
+    assert single.stage == 2 and single.update(0, 0, 0) == 2
+
+
+def test_unknown_term():
+    with pytest.raises(ValueError, match="valid choices"):
+        RewardTable({"speed": (1, 1, 1)})

@@ -1,0 +1,106 @@
+import dataclasses
+
+import numpy as np
+import pytest
+
+import ftsr_bench
+from ftsr_bench.config import TaskConfig
+from ftsr_bench.task import FallRecoveryTask
+
+
+def test_vector_env_spaces_and_determinism():
+    def rollout(seed):
+        env = ftsr_bench.make_env(num_envs=4, seed=seed, terrain="mixed")
+        obs, info = env.reset(seed=seed)
+        rng = np.random.default_rng(0)
+        out = [obs]
+        for _ in range(100):
+            obs, rew, term, trunc, info = env.step(rng.uniform(-1, 1, size=(4, 8)).astype(np.float32))
+            assert env.observation_space.contains(obs)
+            for k in ("terms", "costs", "stage"):
+                assert k in info
+            out.append(obs)
+            out.append(rew)
+        return np.concatenate([np.ravel(o) for o in out])
+    a, b = rollout(7), rollout(7)
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a, rollout(8))
+
+
+def test_observation_sizes_and_history():
+    t = FallRecoveryTask(TaskConfig(num_envs=3, randomize=False))
+    assert t.obs_dim == 31 and t.teacher_dim == 26 and t.critic_dim == 191
+    h = t.obs["history"].reshape(3, 5, 31)
+    assert np.all(h[:, :4] == 0) and np.allclose(h[:, 4], t.obs["policy"])   # zeroed at reset
+    prev = t.obs["policy"].copy()
+    obs, *_ = t.step(np.zeros((3, 8)))
+    h = obs["history"].reshape(3, 5, 31)
+    assert np.allclose(h[:, 3], prev) and np.allclose(h[:, 4], obs["policy"])  # one frame per step
+    assert np.all(h[:, :3] == 0)
+    # projected gravity slot: lying on the back -> body x axis points up: g_body ~ (+1, 0, 0)?
+    g = obs["policy"][:, 3:6]
+    assert np.allclose(np.linalg.norm(g, axis=1), 1.0)
+
+
+def test_unactuated_window_and_lying_termination():
+    cfg = TaskConfig(num_envs=2, randomize=False, pose="back", idle_s=1.0, episode_s=5.0)
+    t = FallRecoveryTask(cfg)
+    for k in range(30):
+        obs, r, term, trunc, info = t.step(np.full((2, 8), 3.0))
+        assert np.all(t.action == 0.0)                  # zero action in the first 0.6 s
+        assert np.all(info["force"] == 0.0)             # no assist in the window
+    obs, r, term, trunc, info = t.step(np.zeros((2, 8)))
+    assert np.any(info["force"][:, 2] > 0)              # assist starts after the window
+    t = FallRecoveryTask(dataclasses.replace(cfg, assist="none"))
+    ended = None
+    for k in range(150):
+        obs, r, term, trunc, info = t.step(np.zeros((2, 8)))
+        if term.any():
+            ended = k
+            assert not trunc.any()                       # termination, not time-out
+            assert np.all(info["terms"]["termination"][term] < 0)
+            break
+    assert ended is not None and ended >= 50 - 1   # lying idle for more than idle_s = 1 s ends it
+
+
+def test_time_out_is_truncation():
+    t = FallRecoveryTask(TaskConfig(num_envs=2, randomize=False, episode_s=1.0, assist="none"))
+    for k in range(50):
+        obs, r, term, trunc, info = t.step(np.zeros((2, 8)))
+    assert trunc.all() and not term.any()
+    assert "final_obs" in info and info["final_obs"]["history"].shape == (2, 155)
+    assert np.all(t.t == 0)     # reset inside the step
+
+
+def test_scripted_assist_lifts_robot():
+    """Zero actions: with s = 1 the assist alone lifts the supine robot >= 0.15 m above where
+    it rests with s = 0; with s = 0 it stays down."""
+    heights = {}
+    for name, iteration in (("assist", 0), ("none", 10 ** 6)):
+        cfg = TaskConfig(num_envs=4, randomize=False, pose="back")
+        t = FallRecoveryTask(cfg)
+        t.iteration = iteration
+        for _ in range(150):
+            t.step(np.zeros((4, 8)))
+        heights[name] = t.height.copy()
+    assert np.all(heights["none"] < 0.3)
+    assert np.all(heights["assist"] - heights["none"] >= 0.15), heights
+
+
+def test_parallel_api():
+    from pettingzoo.test import parallel_api_test
+    env = ftsr_bench.make_parallel_env(num_envs=8, episode_s=1.0)
+    assert env.possible_agents[:6] == [f"teacher_{i}" for i in range(6)]
+    assert env.possible_agents[6:] == ["student_0", "student_1"]
+    assert env.observation_space("teacher_0").shape == (31 + 26,)
+    assert env.observation_space("student_1").shape == (155,)
+    parallel_api_test(env, num_cycles=120)
+
+
+def test_bad_config():
+    with pytest.raises(ValueError, match="valid choices: front, back, left, right"):
+        TaskConfig(pose="sideways")
+    with pytest.raises(ValueError, match="valid choices"):
+        TaskConfig(terrain="ice")
+    with pytest.raises(ValueError, match="1..65536"):
+        dataclasses.replace(TaskConfig(), num_envs=0)
