@@ -32,6 +32,8 @@ class RobotState:
     contact_forces: np.ndarray  # (N, n_foot_links, 3) N, world, force of the ground on the link
     trunk_contact: np.ndarray  # (N,) bool, a trunk link touches the ground
     foot_pos: np.ndarray = field(default=None)  # (N, n_foot_links, 3) m, world
+    sim_failed: np.ndarray = field(default=None)  # (N,) bool: the engine reset this env on the last
+                                                  # step (numerical blow-up); its state is meaningless
 
 
 def check_step_args(n, spec, joint_targets, wheel_velocity_targets, wrench):

@@ -126,6 +126,8 @@ class MujocoBackend:
         self.qpos, self.qvel = b.bind("qpos"), b.bind("qvel")
         self.ctrl, self.xfrc = b.bind("ctrl"), b.bind("xfrc_applied")
         self.cfrc_ext, self.xpos = b.bind("cfrc_ext"), b.bind("xpos")
+        self.time = b.bind("time")
+        self.failed = np.zeros(num_envs, dtype=bool)
         self.act = Actuators(robot_spec, num_envs)
         self._renderers = {}
         self.all_ids = np.arange(num_envs)
@@ -151,6 +153,7 @@ class MujocoBackend:
             qvel[:, self.vadr] = joint_vel
         self.qpos[ids], self.qvel[ids] = qpos, qvel
         self.act.torque[ids] = 0.0
+        self.failed[ids] = False
         self.batch.forward(ids)
 
     def step(self, joint_targets, wheel_velocity_targets, wrench=None, substeps=4):
@@ -163,12 +166,27 @@ class MujocoBackend:
         else:
             self.xfrc[:, self.base_id, 0:3] = wrench[0]
             self.xfrc[:, self.base_id, 3:6] = wrench[1]
+        t0 = self.time.copy()
         for _ in range(substeps):
             tau = actuate(a.q_target, a.v_target, self.qpos[:, self.qsl], self.qvel[:, self.vsl],
                           a.kp, a.kd, a.wheel_mask, a.effort, a.vmax, a.strength)
             self.ctrl[:, self.asl] = tau
             self.batch.step(nstep=1)
         a.torque[:] = tau
+        # MuJoCo resets a simulation whose accelerations blow up (time restarts at 0)
+        self.failed = self.time < t0 + 0.5 * substeps * PHYSICS_DT
+
+    def describe(self) -> dict:
+        """Masses (kg), principal inertias (kg m^2), joint limits (rad) and efforts by name."""
+        m = self.model
+        links = {m.body(i).name: i for i in range(1, m.nbody)}
+        out = {"link_mass": {k: float(m.body_mass[i]) for k, i in links.items()},
+               "link_inertia": {k: sorted(float(x) for x in m.body_inertia[i]) for k, i in links.items()},
+               "joint_limits": {}, "total_mass": self.total_mass}
+        for j in self.spec.joint_names:
+            jid = m.joint(j).id
+            out["joint_limits"][j] = [float(x) for x in m.jnt_range[jid]] if m.jnt_limited[jid] else None
+        return out
 
     # -- benchmark / snapshot helpers (not part of the protocol) ---------------------------
     def raw_step(self, substeps=4):
@@ -244,6 +262,7 @@ class MujocoBackend:
             contact_forces=cf[:, self.foot_ids, 3:6].copy(),
             trunk_contact=np.linalg.norm(trunk_f, axis=-1).max(-1) > TRUNK_FORCE_THRESHOLD,
             foot_pos=self.xpos[:, self.foot_ids].copy(),
+            sim_failed=self.failed.copy(),
         )
 
     def randomize(self, env_ids, params):

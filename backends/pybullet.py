@@ -172,6 +172,22 @@ class _World:
         img = c.getCameraImage(width, height, view, proj, renderer=self.pb.ER_TINY_RENDERER)
         return np.reshape(np.asarray(img[2], dtype=np.uint8), (height, width, 4))[:, :, :3].copy()
 
+    def describe(self):
+        c, r = self.c, self.robot
+        names = {-1: c.getBodyInfo(r)[0].decode()}
+        names.update({i: c.getJointInfo(r, i)[12].decode() for i in range(c.getNumJoints(r))})
+        out = {"link_mass": {}, "link_inertia": {}, "joint_limits": {}, "total_mass": self.total_mass}
+        for l, name in names.items():
+            info = c.getDynamicsInfo(r, l)
+            if info[0] > 0:
+                out["link_mass"][name] = float(info[0])
+                out["link_inertia"][name] = sorted(float(x) for x in info[2])
+        for j in self.jidx:
+            ji = c.getJointInfo(r, j)
+            lo, hi = ji[8], ji[9]
+            out["joint_limits"][ji[1].decode()] = [lo, hi] if lo <= hi and ji[2] != self.pb.JOINT_FIXED and hi > lo else None
+        return out
+
     def get_state(self):
         return self.c.saveState()
 
@@ -229,6 +245,8 @@ def _worker(conn, spec, patches, tiles):
             elif cmd == "render":
                 i, wd, ht, cam = arg
                 conn.send(("ok", worlds[i].render(wd, ht, cam)))
+            elif cmd == "describe":
+                conn.send(("ok", worlds[0].describe()))
             elif cmd == "get_state":
                 conn.send(("ok", ([w.get_state() for w in worlds], act.torque.copy())))
             elif cmd == "set_state":
@@ -351,6 +369,13 @@ class PybulletBackend:
         local = env_id - self.split[w][0]
         self.conns[w].send(("render", (int(local), width, height, camera)))
         status, val = self.conns[w].recv()
+        if status != "ok":
+            raise RuntimeError(val)
+        return val
+
+    def describe(self) -> dict:
+        self.conns[0].send(("describe", None))
+        status, val = self.conns[0].recv()
         if status != "ok":
             raise RuntimeError(val)
         return val

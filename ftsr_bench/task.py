@@ -285,6 +285,8 @@ class FallRecoveryTask:
         # a simulation that blew up (non-finite or absurd state) is ended without penalty
         blown = ~np.isfinite(self.height) | (self.height < -1.0) | (self.height > 10.0) | \
             (np.abs(s.joint_vel).max(-1) > 1e3)
+        if s.sim_failed is not None:
+            blown |= s.sim_failed
         if np.any(blown):
             self._fix_blown(blown)
         truncated = (self.t >= self.max_steps) & ~terminated | blown
@@ -309,8 +311,11 @@ class FallRecoveryTask:
         reward, terms = self.rewards.compute(x, stage_arr)
         costs = assist_costs(self.force, self.torque, c.force)
         h1, h2 = sp.stage_heights[0], sp.stage_heights[1]
-        self._stats += (np.sum(self.height > h1), np.sum(self.height > h2),
-                        np.linalg.norm(self.force, axis=-1).sum(), n)
+        # stage statistics over actuated env-steps only: the unactuated windows (synchronized
+        # at the start of training) would otherwise dilute the force gate
+        act = self.t > self.unactuated_steps
+        self._stats += (np.sum(act & (self.height > h1)), np.sum(act & (self.height > h2)),
+                        np.linalg.norm(self.force[act], axis=-1).sum(), np.sum(act))
         # observations of every env at the state reached (final obs for done envs)
         obs = self._observe(np.arange(n))
         done = terminated | truncated
@@ -329,8 +334,9 @@ class FallRecoveryTask:
             st = self.backend.state()
             # refresh the reset rows of the cached state
             for f in ("base_pos", "base_quat", "base_lin_vel", "base_ang_vel", "joint_pos", "joint_vel",
-                      "joint_torque", "contact_forces", "trunk_contact", "foot_pos"):
-                getattr(self.state, f)[done_ids] = getattr(st, f)[done_ids]
+                      "joint_torque", "contact_forces", "trunk_contact", "foot_pos", "sim_failed"):
+                if getattr(st, f) is not None:
+                    getattr(self.state, f)[done_ids] = getattr(st, f)[done_ids]
             self._refresh_derived()
             fresh = self._observe(done_ids)
             for k in obs:
@@ -380,7 +386,7 @@ class FallRecoveryTask:
         return {"backend": tree(self.backend.full_state()),
                 "buffers": {k: T(getattr(self, k)) for k in self._BUFFERS},
                 "obs": tree(self.obs),
-                "state": {f: T(getattr(st, f)) for f in st.__dataclass_fields__},
+                "state": {f: T(getattr(st, f)) for f in st.__dataclass_fields__ if getattr(st, f) is not None},
                 "rng": self.rng.bit_generator.state}
 
     def load_full_state(self, d):
