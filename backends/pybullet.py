@@ -262,6 +262,16 @@ def _worker(conn, spec, patches, tiles):
             conn.send(("error", f"{type(e).__name__}: {e}"))
 
 
+def _recv(conn, proc):
+    while not conn.poll(0.5):
+        if not proc.is_alive():
+            raise RuntimeError(f"PyBullet worker exited with code {proc.exitcode}")
+    try:
+        return conn.recv()
+    except EOFError:
+        raise RuntimeError(f"PyBullet worker exited with code {proc.exitcode}") from None
+
+
 class PybulletBackend:
     name = "pybullet"
 
@@ -280,11 +290,15 @@ class PybulletBackend:
             a, b = ctx.Pipe()
             p = ctx.Process(target=_worker, args=(b, robot_spec, patches, spawn[ids, :2]), daemon=True)
             p.start()
+            b.close()   # the child holds its end: a crashed worker then reads as EOF, not a hang
             self.conns.append(a)
             self.procs.append(p)
         masses = []
-        for c in self.conns:
-            status, val = c.recv()
+        for c, p in zip(self.conns, self.procs):
+            try:
+                status, val = _recv(c, p)
+            except RuntimeError as e:
+                status, val = "error", str(e)
             if status != "ok":
                 self.close()
                 raise ValueError(f"PyBullet could not load {robot_spec.urdf_path!r}: {val}")
@@ -313,8 +327,8 @@ class PybulletBackend:
         for c, m in zip(self.conns, msgs):
             c.send(m)
         out = []
-        for c in self.conns:
-            status, val = c.recv()
+        for c, p in zip(self.conns, self.procs):
+            status, val = _recv(c, p)
             if status != "ok":
                 raise RuntimeError(f"PyBullet worker failed: {val}")
             out.append(val)
@@ -368,14 +382,14 @@ class PybulletBackend:
         w = int(np.searchsorted([ids[-1] for ids in self.split], env_id))
         local = env_id - self.split[w][0]
         self.conns[w].send(("render", (int(local), width, height, camera)))
-        status, val = self.conns[w].recv()
+        status, val = _recv(self.conns[w], self.procs[w])
         if status != "ok":
             raise RuntimeError(val)
         return val
 
     def describe(self) -> dict:
         self.conns[0].send(("describe", None))
-        status, val = self.conns[0].recv()
+        status, val = _recv(self.conns[0], self.procs[0])
         if status != "ok":
             raise RuntimeError(val)
         return val

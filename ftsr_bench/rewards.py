@@ -152,8 +152,13 @@ class StageSchedule:
     below `force_gate` (N). The force law's h_cmd is the current stage's target height."""
 
     def __init__(self, heights, force_gate: float, fraction: float = 2 / 3,
-                 allow_regression: bool = False, single_stage: int | None = None):
+                 allow_regression: bool = False, single_stage: int | None = None, smoothing: float = 0.1):
         self.heights = tuple(heights)
+        # The rollout statistics are smoothed (EMA, ~10 rollouts): all envs start lying at the
+        # same time, and the assist launches them in phase, so one rollout caught at the top
+        # of that synchronized bounce passed every gate within 4 iterations.
+        self.smoothing = smoothing
+        self.ema = None
         self.force_gate, self.fraction = force_gate, fraction
         self.allow_regression = allow_regression
         self.single_stage = single_stage    # `no_swr`: one stage (r^w) throughout
@@ -168,6 +173,11 @@ class StageSchedule:
     def update(self, frac1: float, frac2: float, mean_force: float) -> int:
         if self.single_stage is not None:
             return self.stage
+        x = np.array([frac1, frac2, mean_force], dtype=np.float64)
+        if self.ema is None:
+            self.ema = np.array([0.0, 0.0, x[2]])
+        self.ema += self.smoothing * (x - self.ema)
+        frac1, frac2, mean_force = self.ema
         want = 0
         if frac1 > self.fraction:
             want = 1
@@ -180,7 +190,8 @@ class StageSchedule:
         return self.stage
 
     def state_dict(self):
-        return {"stage": self.stage}
+        return {"stage": self.stage, "ema": None if self.ema is None else [float(v) for v in self.ema]}
 
     def load_state_dict(self, d):
         self.stage = int(d["stage"])
+        self.ema = None if d.get("ema") is None else np.array(d["ema"], dtype=np.float64)

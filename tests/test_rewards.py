@@ -64,7 +64,7 @@ def test_weights_per_stage_and_dt():
 
 
 def test_stage_schedule_two_thirds_rule():
-    s = StageSchedule((0.4, 0.6, 0.75), force_gate=95.0)
+    s = StageSchedule((0.4, 0.6, 0.75), force_gate=95.0, smoothing=1.0)   # no smoothing
     assert s.stage == 0 and s.h_cmd == 0.4
     assert s.update(0.60, 0.0, 300.0) == 0          # not above 2/3 yet
     assert s.update(0.70, 0.9, 300.0) == 1          # one stage at a time
@@ -72,7 +72,7 @@ def test_stage_schedule_two_thirds_rule():
     assert s.update(0.9, 0.8, 120.0) == 1          # force gate: mean force must be < 0.35 m g
     assert s.update(0.9, 0.8, 50.0) == 2 and s.h_cmd == 0.75
     assert s.update(0.0, 0.0, 400.0) == 2          # monotone by default
-    r = StageSchedule((0.4, 0.6, 0.75), force_gate=95.0, allow_regression=True)
+    r = StageSchedule((0.4, 0.6, 0.75), force_gate=95.0, allow_regression=True, smoothing=1.0)
     r.update(0.9, 0.0, 0.0)
     assert r.update(0.1, 0.0, 0.0) == 0
     single = StageSchedule((0.4, 0.6, 0.75), 95.0, single_stage=2)
@@ -82,3 +82,14 @@ def test_stage_schedule_two_thirds_rule():
 def test_unknown_term():
     with pytest.raises(ValueError, match="valid choices"):
         RewardTable({"speed": (1, 1, 1)})
+
+
+def test_stage_schedule_smooths_over_rollouts():
+    s = StageSchedule((0.4, 0.6, 0.75), force_gate=95.0)
+    assert s.update(1.0, 1.0, 0.0) == 0            # one good rollout is not enough
+    for _ in range(5):
+        s.update(1.0, 1.0, 0.0)
+    assert s.stage == 0                             # EMA 1 - 0.9^6 = 0.47 < 2/3
+    for _ in range(6):
+        s.update(1.0, 1.0, 0.0)
+    assert s.stage >= 1

@@ -1,0 +1,99 @@
+"""Headless recovery videos: WebM (VP9, else VP8) that browsers play, with an overlay of
+method, backend, time and base height; grids put several runs side by side."""
+from __future__ import annotations
+
+import dataclasses
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .config import TaskConfig
+from .task import FallRecoveryTask
+
+FPS = 25   # every second policy step (50 Hz)
+
+
+def _writer(path: Path, width: int, height: int):
+    import cv2
+    for fourcc in ("VP90", "VP80"):
+        w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), FPS, (width, height))
+        if w.isOpened():
+            return w
+    raise RuntimeError("OpenCV cannot encode VP9 or VP8 WebM here")
+
+
+def _overlay(img, lines):
+    import cv2
+    img = np.ascontiguousarray(img)
+    for i, text in enumerate(lines):
+        y = 18 + 18 * i
+        cv2.putText(img, text, (8, y), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 3, cv2.LINE_AA)
+        cv2.putText(img, text, (8, y), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
+    return img
+
+
+def episode_frames(checkpoint, backend, pose, robot="wheeled_biped", terrain="flat", seconds=5.0, seed=0,
+                   width=480, height=360, label=None):
+    """Frames (RGB) of one evaluation episode (no assist) of the checkpoint's student policy,
+    or of the passive robot when checkpoint is None."""
+    import torch
+    ac, method = None, "passive (zero action)"
+    if checkpoint is not None:
+        from .evaluate import policy_from_checkpoint
+        ac, task_cfg, _, d = policy_from_checkpoint(checkpoint)
+        method = d["method"]
+        robot = task_cfg.robot
+        cfg = dataclasses.replace(task_cfg, backend=backend, terrain=terrain, num_envs=1, seed=seed,
+                                  assist="none", pose=pose, student_fraction=1.0, episode_s=max(seconds, 1.0) + 1,
+                                  spawn_type=None if terrain == "mixed" else terrain)
+    else:
+        cfg = TaskConfig(robot=robot, backend=backend, terrain=terrain, num_envs=1, seed=seed, assist="none",
+                         pose=pose, episode_s=max(seconds, 1.0) + 1)
+    task = FallRecoveryTask(cfg)
+    frames = []
+    try:
+        obs = task.obs
+        for k in range(int(round(seconds / 0.02))):
+            if ac is not None:
+                with torch.no_grad():
+                    g = {kk: torch.as_tensor(v, dtype=torch.float32) for kk, v in obs.items()}
+                    g["is_student"] = torch.ones(1, dtype=torch.bool)
+                    a = ac.act_mean(g).numpy()
+            else:
+                a = np.zeros((1, task.action_dim))
+            obs, *_ = task.step(a)
+            if k % 2 == 0:
+                img = task.backend.render(0, width, height)
+                frames.append(_overlay(img, [label or f"{method}", f"{backend}  pose={pose}",
+                                             f"t={(k + 1) * 0.02:4.2f}s  h={task.height[0]:.2f}m"]))
+    finally:
+        task.backend.close()
+    return frames
+
+
+def write_webm(frames, out) -> Path:
+    out = Path(out)
+    if out.suffix != ".webm":
+        raise ValueError(f"video path {str(out)!r} must end in .webm")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    h, w = frames[0].shape[:2]
+    tmp = out.with_name(f".{out.stem}.tmp{os.getpid()}.webm")
+    wr = _writer(tmp, w, h)
+    for f in frames:
+        wr.write(np.ascontiguousarray(f[:, :, ::-1]))
+    wr.release()
+    tmp.replace(out)
+    return out
+
+
+def render_episode(checkpoint, backend, pose, out, **kw) -> Path:
+    return write_webm(episode_frames(checkpoint, backend, pose, **kw), out)
+
+
+def render_grid(runs, out, **kw) -> Path:
+    """runs: list of dicts with checkpoint, backend, pose, label -> one side-by-side WebM."""
+    clips = [episode_frames(r.get("checkpoint"), r["backend"], r["pose"], label=r.get("label"), **kw) for r in runs]
+    n = min(len(c) for c in clips)
+    frames = [np.concatenate([c[i] for c in clips], axis=1) for i in range(n)]
+    return write_webm(frames, out)

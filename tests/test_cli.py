@@ -1,0 +1,45 @@
+import json
+import subprocess
+import sys
+
+import pytest
+
+
+def cli(*args, timeout=300):
+    return subprocess.run([sys.executable, "-m", "ftsr_bench.cli", *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["bench-sim", "--robot", "atlas"], "valid choices: wheeled_biped, g1_23dof"),
+    (["bench-sim", "--backend", "mujocoo"], "valid choices: mujoco, pybullet"),
+    (["train", "--terrain", "lava"], "valid choices: flat, slope, steps, discrete, rough, mixed"),
+    (["train", "--method", "magic"], "valid choices: ftsr"),
+    (["train", "--num-envs", "0"], "out of range"),
+    (["eval", "--checkpoint", "x.pt", "--episodes", "-3"], "out of range"),
+    (["render", "--pose", "upside", "--out", "x.webm"], "valid choices: front, back, left, right"),
+    (["eval", "--checkpoint", "/nonexistent/ckpt.pt"], "does not exist"),
+])
+def test_bad_input_one_line_exit_2(args, needle, tmp_path):
+    r = cli(*args)
+    assert r.returncode == 2, r.stderr
+    lines = [l for l in r.stderr.strip().splitlines() if l.strip()]
+    assert len(lines) == 1 and needle in lines[0], r.stderr
+
+
+def test_corrupt_checkpoint_exit_2(tmp_path):
+    p = tmp_path / "c.pt"
+    p.write_bytes(b"not a checkpoint at all")
+    r = cli("eval", "--checkpoint", str(p), "--json", str(tmp_path / "out.json"))
+    assert r.returncode == 2 and "corrupt" in r.stderr
+    assert not (tmp_path / "out.json").exists()     # nothing written half-way
+
+
+def test_bench_sim_json(tmp_path):
+    out = tmp_path / "b.json"
+    r = cli("bench-sim", "--num-envs", "8", "--steps", "20", "--json", str(out))
+    assert r.returncode == 0, r.stderr
+    d = json.loads(out.read_text())
+    for k in ("raw_steps_per_s", "backend_steps_per_s", "env_steps_per_s", "ratio"):
+        assert d[k] > 0
+    assert "backend / raw" in r.stdout
