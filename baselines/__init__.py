@@ -5,7 +5,8 @@ configure or subclass what `ftsr_bench` defines.
 
 | method               | what differs from `ftsr`                                          |
 |----------------------|-------------------------------------------------------------------|
-| `ftsr`               | force guidance (Eq. 4) + cost critics, stage-wise rewards, CTS    |
+| `ftsr`               | force guidance (Eq. 4) + cost critics (beta 0.01), SWR, CTS       |
+| `ftsr_beta0p001`     | the paper's beta = 0.001                                          |
 | `force_curriculum`   | HoST's force curriculum replaces force guidance (no cost terms)   |
 | `no_force_guidance`  | Eq. 4 force applied, beta = 0 (no constraint)                     |
 | `force_0p02`         | beta = 0.02                                                       |
@@ -34,6 +35,7 @@ class Method:
 
 METHODS = {m.name: m for m in (
     Method("ftsr"),
+    Method("ftsr_beta0p001", learner={"cost_beta": (0.001, 0.001)}),
     Method("force_curriculum", task={"assist": "curriculum"}, learner={"use_costs": False}),
     Method("no_force_guidance", learner={"cost_beta": (0.0, 0.0)}),
     Method("force_0p02", learner={"cost_beta": (0.02, 0.02)}),

@@ -131,6 +131,9 @@ def build_parser():
     cm.add_argument("--iterations", type=_range("iterations", 1, 1_000_000), default=100)
     cm.add_argument("--num-envs", type=_range("num-envs", 1, 65536), default=256)
     cm.add_argument("--episodes", type=_range("episodes", 1, 100000), default=64)
+    cm.add_argument("--robot", **robot)
+    cm.add_argument("--executor", type=_choice("executor", ("local", "ray")), default="local")
+    cm.add_argument("--address", default=None, help="Ray cluster address (with --executor ray)")
     cm.add_argument("--out", required=True)
     return p
 

@@ -59,7 +59,7 @@ def test_mixed_advantage_formula():
     got = ftsr.combine_advantages(b)
     ar, ac, jc = b["adv_r"][..., 0].numpy(), b["adv_c"].numpy(), b["ret_c"].numpy()
     std = lambda x: (x - x.mean()) / (x.std(ddof=1) + 1e-8)  # noqa: E731
-    want = std(ar) - sum(0.001 * (jc[..., i] + std(ac[..., i]) / (1 - g)) for i in range(2))
+    want = std(ar) - sum(0.01 * (jc[..., i] + std(ac[..., i]) / (1 - g)) for i in range(2))
     assert np.allclose(got.numpy(), want)
     # after t_tag the costs are zero: A_bar = std(A_r)
     b["costs"] = torch.zeros(T, N, 2)

@@ -33,7 +33,10 @@ class PPOConfig:
     min_std: float = 0.05
     normalize_obs: bool = True
     # FTSR
-    cost_beta: tuple[float, ...] = (0.001, 0.001)   # one per constraint (C1 force, C2 torque)
+    # one per constraint (C1 force, C2 torque). The paper uses 0.001 at 8000 iterations x 4000
+    # envs; at this suite's CPU budget (~10x fewer samples) 0.001 left the cost ~10 % of the
+    # advantage signal and policies settled lower under the assist, so the default is 0.01.
+    cost_beta: tuple[float, ...] = (0.01, 0.01)
     use_costs: bool = True              # False: costs ignored (beta = 0), still logged
     teacher_student: bool = True
     latent_dim: int = 12

@@ -1,0 +1,110 @@
+"""Videos, export, compare: the workflow a user runs."""
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ftsr_bench.video import render_episode
+
+
+def _decode(path):
+    import cv2
+    cap = cv2.VideoCapture(str(path))
+    frames = []
+    while True:
+        ok, f = cap.read()
+        if not ok:
+            break
+        frames.append(f)
+    fps = cap.get(cv2.CAP_PROP_FPS)
+    cap.release()
+    return frames, fps
+
+
+@pytest.mark.parametrize("backend", ["mujoco", "pybullet"])
+def test_render_webm_decodes_and_is_not_blank(backend, tmp_path):
+    out = render_episode(None, backend, "back", tmp_path / f"{backend}.webm", seconds=1.0, width=160, height=120)
+    frames, fps = _decode(out)
+    assert len(frames) == 25 and fps == pytest.approx(25)
+    assert all(f.shape == (120, 160, 3) for f in frames)
+    assert all(f.std() > 5 for f in frames)
+    assert out.read_bytes()[:4] == b"\x1a\x45\xdf\xa3"   # EBML header: a Matroska/WebM file
+
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is installed by .ci/run")
+def test_webm_plays_in_headless_chromium(tmp_path):
+    out = render_episode(None, "mujoco", "front", tmp_path / "v.webm", seconds=2.0, width=160, height=120)
+    page = tmp_path / "p.html"
+    page.write_text("""<html><body><video id=v src="v.webm" muted autoplay></video><pre id=o>pending</pre>
+<script>const v=document.getElementById('v');
+v.addEventListener('loadedmetadata',()=>{document.getElementById('o').textContent=
+'duration='+v.duration+' width='+v.videoWidth+' height='+v.videoHeight;});
+v.addEventListener('error',()=>{document.getElementById('o').textContent='error '+v.error.code;});
+</script></body></html>""")
+    r = subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                        "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                        "--autoplay-policy=no-user-gesture-required", f"--user-data-dir={tmp_path / 'ud'}",
+                        "--allow-file-access-from-files", "--virtual-time-budget=8000", "--dump-dom",
+                        page.as_uri()], capture_output=True, text=True, timeout=120)
+    assert "duration=" in r.stdout, r.stdout[-500:] + r.stderr[-500:]
+    text = r.stdout.split("duration=")[1].split("<")[0]
+    dur = float(text.split()[0])
+    assert abs(dur - 2.0) < 0.15
+    assert "width=160" in text and "height=120" in text
+
+
+@pytest.fixture(scope="module")
+def tiny_checkpoint(tmp_path_factory):
+    import baselines
+    from ftsr_bench.train import configs_for, train
+    out = tmp_path_factory.mktemp("run")
+    m = baselines.get("ftsr")
+    task_cfg, ppo_cfg = configs_for(m, "wheeled_biped", "mujoco", "flat", 16, 2, 0)
+    train(m, task_cfg, ppo_cfg, 2, out, progress=False, log=lambda *a: None)
+    return out / "checkpoint_last.pt"
+
+
+@pytest.mark.parametrize("fmt", ["torchscript", "onnx"])
+def test_export_matches_pytorch(tiny_checkpoint, tmp_path, fmt):
+    import torch
+    from ftsr_bench.evaluate import policy_from_checkpoint
+    from ftsr_bench.export import export
+    ac, cfg, _, _ = policy_from_checkpoint(tiny_checkpoint)
+    rng = np.random.default_rng(0)
+    obs = torch.tensor(rng.normal(size=(5, 31)), dtype=torch.float32)
+    hist = torch.tensor(rng.normal(size=(5, 155)), dtype=torch.float32)
+    with torch.no_grad():
+        want = ac.act_student(obs, hist).numpy()
+    path = export(tiny_checkpoint, fmt, tmp_path / f"policy.{'pt' if fmt == 'torchscript' else 'onnx'}")
+    if fmt == "torchscript":
+        got = torch.jit.load(str(path))(obs, hist).detach().numpy()
+    else:
+        ort = pytest.importorskip("onnxruntime")
+        sess = ort.InferenceSession(str(path))
+        got = sess.run(None, {"obs": obs.numpy(), "history": hist.numpy()})[0]
+    assert np.allclose(got, want, atol=1e-5)
+
+
+def test_compare_writes_results_and_resumes(tmp_path):
+    cmd = [sys.executable, "-m", "ftsr_bench.cli", "compare", "--methods", "ftsr,no_force", "--terrains", "flat",
+           "--iterations", "2", "--num-envs", "8", "--episodes", "4", "--out", str(tmp_path)]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    for f in ("results.md", "results.csv", "results.json", "training_force_height.png", "training_success_feet.png"):
+        assert (tmp_path / f).stat().st_size > 0
+    rows = json.loads((tmp_path / "results.json").read_text())
+    assert {r["method"] for r in rows} == {"ftsr", "no_force"}
+    assert {r["eval_backend"] for r in rows} == {"mujoco", "pybullet"}
+    # a re-run skips finished cells; removing one cell's result re-runs only that cell
+    (tmp_path / "cells" / "no_force__mujoco__flat__s0" / "result.json").unlink()
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert "1 already done, 1 to run" in r.stdout
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert "2 already done, 0 to run" in r.stdout
