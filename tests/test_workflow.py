@@ -108,3 +108,31 @@ def test_compare_writes_results_and_resumes(tmp_path):
     assert "1 already done, 1 to run" in r.stdout
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert "2 already done, 0 to run" in r.stdout
+
+
+def test_compare_on_a_local_ray_instance(tmp_path):
+    """`compare --executor ray` against a local Ray head node started (and stopped) here."""
+    pytest.importorskip("ray")
+    import os
+    import socket
+    ray_bin = str(Path(sys.executable).with_name("ray"))
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    import secrets
+    # the test cluster uses token authentication with a throwaway token (Ray >= 2.52)
+    env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0", RAY_AUTH_MODE="token", RAY_AUTH_TOKEN=secrets.token_hex(32))
+    start = subprocess.run([ray_bin, "start", "--head", "--node-ip-address=127.0.0.1", f"--port={port}",
+                            "--num-cpus=2", "--include-dashboard=false", "--disable-usage-stats"],
+                           capture_output=True, text=True, timeout=180, env=env)
+    assert start.returncode == 0, start.stderr[-1500:]
+    try:
+        cmd = [sys.executable, "-m", "ftsr_bench.cli", "compare", "--methods", "no_force", "--terrains", "flat",
+               "--iterations", "1", "--num-envs", "8", "--episodes", "4", "--executor", "ray",
+               "--address", f"127.0.0.1:{port}", "--out", str(tmp_path / "out")]
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
+        assert r.returncode == 0, r.stderr[-2000:]
+        assert "done (ray)" in r.stdout
+        assert json.loads((tmp_path / "out" / "results.json").read_text())[0]["method"] == "no_force"
+    finally:
+        subprocess.run([ray_bin, "stop", "--force"], capture_output=True, timeout=120, env=env)
