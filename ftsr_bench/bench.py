@@ -47,7 +47,7 @@ def bench_sim(backend: str, robot: str, num_envs: int, steps: int = 200, terrain
     q = np.tile(spec.arr("default_joint_pos"), (n, 1))
     w = np.zeros((n, len(spec.wheel_joints)))
     wrench = (np.zeros((n, 3)), np.zeros((n, 3)))
-    for _ in range(50):   # settle onto the ground: contacts as in training
+    for _ in range(150):   # settle onto the ground: contacts as in training, at rest
         be.step(q, w, wrench)
     snapshot = be.get_state()
 
@@ -58,11 +58,13 @@ def bench_sim(backend: str, robot: str, num_envs: int, steps: int = 200, terrain
     def raw_step():
         be.raw_step(DECIMATION)
 
-    # interleave raw and backend from the same state so both see the same contacts
-    be.set_state(snapshot)
-    t_raw = _time(raw_step, steps)
-    be.set_state(snapshot)
-    t_be = _time(backend_step, steps)
+    # alternate raw and backend from the same state so both see the same contacts; best of 3
+    t_raw = t_be = np.inf
+    for _ in range(3):
+        be.set_state(snapshot)
+        t_raw = min(t_raw, _time(raw_step, steps, repeats=1))
+        be.set_state(snapshot)
+        t_be = min(t_be, _time(backend_step, steps, repeats=1))
     res = {"backend": backend, "robot": robot, "terrain": terrain, "num_envs": n, "steps": steps,
            "raw_steps_per_s": n * steps * DECIMATION / t_raw,
            "backend_steps_per_s": n * steps * DECIMATION / t_be}

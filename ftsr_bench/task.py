@@ -57,6 +57,7 @@ POSE_EULER = {"front": (0.0, np.pi / 2), "back": (0.0, -np.pi / 2),
 GRID_X = np.linspace(-0.8, 0.8, 17)
 GRID_Y = np.linspace(-0.5, 0.5, 11)
 CONTACT_THRESHOLD = 1.0  # N
+_GRID = tuple(g.ravel()[None] for g in np.meshgrid(GRID_X, GRID_Y, indexing="ij"))
 
 
 class FallRecoveryTask:
@@ -217,6 +218,7 @@ class FallRecoveryTask:
         self.ground = self.terrain.height_at(s.base_pos[:, 0], s.base_pos[:, 1])
         self.height = s.base_pos[:, 2] - self.ground
         self.proj_g = projected_gravity(s.base_quat)
+        self.lin_body = quat_rotate_inverse(s.base_quat, s.base_lin_vel)
 
     def _observe(self, ids):
         s, sp = self.state, self.spec
@@ -231,13 +233,12 @@ class FallRecoveryTask:
             s.base_lin_vel[ids], s.base_ang_vel[ids] * 0.25,
             self.force[ids] / max(self.cfg.force.f_max, 1e-9), self.torque[ids] / max(self.cfg.force.t_max, 1e-9)], -1)
         yaw = yaw_of(q)
-        gx, gy = np.meshgrid(GRID_X, GRID_Y, indexing="ij")
-        gx, gy = gx.ravel()[None], gy.ravel()[None]
+        gx, gy = _GRID
         cy, sy = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
         px = s.base_pos[ids, 0:1] + cy * gx - sy * gy
         py = s.base_pos[ids, 1:2] + sy * gx + cy * gy
         hmap = np.clip(s.base_pos[ids, 2:3] - self.terrain.height_at(px, py), -1.0, 1.5)
-        lin_body = quat_rotate_inverse(q, s.base_lin_vel[ids])
+        lin_body = self.lin_body[ids]
         critic = np.concatenate([hmap, self.height[ids, None], lin_body], -1)
         return {"policy": policy, "teacher": teacher, "critic": critic}
 
@@ -294,12 +295,13 @@ class FallRecoveryTask:
         # rewards
         qacc = (s.joint_vel - self.last_qvel) / POLICY_DT
         self.last_qvel[:] = s.joint_vel
-        feet_body = np.stack([quat_rotate_inverse(s.base_quat, s.foot_pos[:, i] - s.base_pos)
-                              for i in range(s.foot_pos.shape[1])], 1)
+        nf = s.foot_pos.shape[1]
+        feet_body = quat_rotate_inverse(np.repeat(s.base_quat, nf, 0),
+                                        (s.foot_pos - s.base_pos[:, None]).reshape(-1, 3)).reshape(n, nf, 3)
         fz = s.contact_forces[:, :, 2]
         stage_arr = np.full(n, self.stage)
         x = RewardInputs(
-            lin_vel_body=quat_rotate_inverse(s.base_quat, s.base_lin_vel), ang_vel_body=s.base_ang_vel,
+            lin_vel_body=self.lin_body, ang_vel_body=s.base_ang_vel,
             commands=self.commands, proj_gravity=self.proj_g, torque=s.joint_torque, joint_acc=qacc,
             joint_vel=s.joint_vel, joint_pos_leg_err=(s.joint_pos - self.q0)[:, self.leg_idx],
             action=self.action, last_action=self.last_action, last_last_action=self.last_last_action,

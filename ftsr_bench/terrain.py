@@ -86,10 +86,6 @@ class Terrain:
         return len(self.types) * self.levels
 
     @property
-    def is_flat(self) -> bool:
-        return not np.any(self.heights)
-
-    @property
     def size(self) -> np.ndarray:
         """World extent (x, y) in metres."""
         return (np.array(self.heights.shape) - 1) * self.resolution
@@ -120,14 +116,33 @@ class Terrain:
     def height_at(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Bilinear height (m) at world (x, y), any matching shapes; clamped at the edges."""
         x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+        if self.is_flat:
+            return np.zeros(np.broadcast_shapes(x.shape, y.shape))
         nx, ny = self.heights.shape
-        fx = np.clip((x - self.origin[0]) / self.resolution, 0, nx - 1.000001)
-        fy = np.clip((y - self.origin[1]) / self.resolution, 0, ny - 1.000001)
+        inv = 1.0 / self.resolution
+        fx = np.clip((x - self.origin[0]) * inv, 0, nx - 1.000001)
+        fy = np.clip((y - self.origin[1]) * inv, 0, ny - 1.000001)
         ix, iy = fx.astype(np.int64), fy.astype(np.int64)
         tx, ty = fx - ix, fy - iy
-        h = self.heights
-        return ((1 - tx) * (1 - ty) * h[ix, iy] + tx * (1 - ty) * h[ix + 1, iy]
-                + (1 - tx) * ty * h[ix, iy + 1] + tx * ty * h[ix + 1, iy + 1])
+        flat = self._flat_heights
+        k = ix * ny + iy                      # gathers on the raveled array
+        h00, h01 = flat[k], flat[k + 1]
+        h10, h11 = flat[k + ny], flat[k + ny + 1]
+        return (h00 + tx * (h10 - h00)) * (1 - ty) + (h01 + tx * (h11 - h01)) * ty
+
+    @property
+    def _flat_heights(self) -> np.ndarray:
+        cached = self.__dict__.get("_raveled")
+        if cached is None or cached.size != self.heights.size:
+            cached = self.__dict__["_raveled"] = np.ascontiguousarray(self.heights).ravel()
+        return cached
+
+    @property
+    def is_flat(self) -> bool:
+        cached = self.__dict__.get("_is_flat")
+        if cached is None:
+            cached = self.__dict__["_is_flat"] = not np.any(self.heights)
+        return cached
 
 
 def tile_heights(ttype: str, d: float, ux: np.ndarray, uy: np.ndarray, tile_size: float,

@@ -80,6 +80,7 @@ def test_scripted_assist_lifts_robot():
         cfg = TaskConfig(num_envs=4, randomize=False, pose="back")
         t = FallRecoveryTask(cfg)
         t.iteration = iteration
+        t.schedule.stage = 1          # h_cmd = h2 = 0.6 m (stage 0's 0.4 m floats it ~0.14 m up)
         for _ in range(150):
             t.step(np.zeros((4, 8)))
         heights[name] = t.height.copy()

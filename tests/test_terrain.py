@@ -26,7 +26,8 @@ def test_slope_formula():
         dx = np.array([-1.5, -0.5, 0.0, 0.7, 1.9])
         h = t.height_at(cx + dx, np.full(5, cy + 0.3))
         assert np.allclose(h, np.tan(np.deg2rad(20 * d)) * dx, atol=1e-9)
-    assert np.rad2deg(np.arctan(np.max(np.abs(np.diff(t.heights, axis=0))) / t.resolution)) <= 20 + 1e-6
+    only = Terrain.make("slope", levels=4)
+    assert np.rad2deg(np.arctan(np.max(np.abs(np.diff(only.heights, axis=0))) / only.resolution)) <= 20 + 1e-6
 
 
 def test_steps_formula():

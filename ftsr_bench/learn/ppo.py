@@ -76,6 +76,10 @@ class PPO:
         self.lr = cfg.learning_rate
         self.iteration = 0
         self.total_steps = 0
+        self._ep_return = np.zeros(self.num_envs)
+        self._ep_length = np.zeros(self.num_envs, dtype=np.int64)
+        self.episode_returns: list[float] = []   # completed episodes (undiscounted, env reward)
+        self.episode_lengths: list[int] = []
         self.np_rng = np.random.default_rng(seed)
 
     # -- env adapter (the one numpy -> torch conversion point) -----------------------------
@@ -142,6 +146,13 @@ class PPO:
             nxt = self._groups(nobs, info)
             done = np.logical_or(term, trunc)
             ids = np.flatnonzero(done)
+            self._ep_return += np.asarray(reward, dtype=np.float64)
+            self._ep_length += 1
+            for i in ids:
+                self.episode_returns.append(float(self._ep_return[i]))
+                self.episode_lengths.append(int(self._ep_length[i]))
+            self._ep_return[ids] = 0.0
+            self._ep_length[ids] = 0
             if len(ids):
                 # values of the true final states: bootstrap truncated episodes (time-outs)
                 final_v = self.policy.values(self._final_groups(info, ids))
@@ -280,6 +291,10 @@ class PPO:
         t2 = time.time()
         self.iteration += 1
         stats.update(self._iteration_stats(b))
+        if self.episode_returns:
+            recent = self.episode_returns[-100:]
+            stats["episode/return_mean"] = float(np.mean(recent))
+            stats["episode/length_mean"] = float(np.mean(self.episode_lengths[-100:]))
         stats.update({"time/collection": t1 - t0, "time/update": t2 - t1,
                       "steps_per_s": b["dones"].numel() / (t2 - t0), "total_steps": self.total_steps,
                       "reward/mean_step": float(b["rewards"].sum(-1).mean())})

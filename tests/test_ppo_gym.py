@@ -1,0 +1,30 @@
+"""The PPO core on a standard Gymnasium MuJoCo task (slow; `make test-slow`)."""
+import numpy as np
+import pytest
+
+
+@pytest.mark.slow
+def test_ppo_default_config_solves_inverted_pendulum():
+    """Budget: 200k env steps (16 envs x 24 steps x 521 iterations); InvertedPendulum-v5
+    returns are capped at 1000. Measured: see README ("PPO core on Gymnasium")."""
+    gym = pytest.importorskip("gymnasium")
+    from gymnasium.vector import AutoresetMode
+    from ftsr_bench.learn import PPO, PPOConfig
+    envs = gym.make_vec("InvertedPendulum-v5", num_envs=16, vectorization_mode="sync",
+                        vector_kwargs={"autoreset_mode": AutoresetMode.SAME_STEP})
+    ppo = PPO(envs, PPOConfig(teacher_student=False), seed=0)
+    ppo.learn(200_000)
+    assert np.mean(ppo.episode_returns[-50:]) >= 900
+
+
+def test_ppo_runs_on_a_box_vector_env():
+    gym = pytest.importorskip("gymnasium")
+    from gymnasium.vector import AutoresetMode
+    from ftsr_bench.learn import PPO, PPOConfig
+    envs = gym.make_vec("Pendulum-v1", num_envs=4, vectorization_mode="sync",
+                        vector_kwargs={"autoreset_mode": AutoresetMode.SAME_STEP})
+    ppo = PPO(envs, PPOConfig(num_steps=16, teacher_student=False), seed=0)
+    stats = ppo.iterate()
+    assert np.isfinite(stats["loss/value"]) and stats["total_steps"] == 64
+    a = ppo.act(envs.reset(seed=0)[0])
+    assert a.shape == (4, 1)
