@@ -97,6 +97,17 @@ class _World:
         self.torque = np.zeros(len(self.jidx))
         self.force = np.zeros(3)
         self.ext_torque = np.zeros(3)
+        # the hot path calls the module functions with physicsClientId directly: the
+        # bullet_client wrapper adds ~40 % to each call
+        cid = c._client
+        import functools
+        self._get_js = functools.partial(pb.getJointStates, r, self.jidx, physicsClientId=cid)
+        self._set_tau = functools.partial(pb.setJointMotorControlArray, r, self.jidx, pb.TORQUE_CONTROL,
+                                          physicsClientId=cid)
+        self._step = functools.partial(pb.stepSimulation, physicsClientId=cid)
+        self._base = functools.partial(pb.getBasePositionAndOrientation, r, physicsClientId=cid)
+        self._force = functools.partial(pb.applyExternalForce, r, -1, physicsClientId=cid)
+        self._torque = functools.partial(pb.applyExternalTorque, r, -1, physicsClientId=cid)
 
     # link frame <-> inertial frame
     def reset(self, pos, quat, qj, lin=None, ang_body=None, qdj=None):
@@ -113,17 +124,16 @@ class _World:
         self.torque[:] = 0.0
 
     def joint_states(self):
-        st = self.c.getJointStates(self.robot, self.jidx)
-        return np.array([s[0] for s in st]), np.array([s[1] for s in st])
+        st = self._get_js()
+        return [s[0] for s in st], [s[1] for s in st]
 
     def apply(self, tau, force, torque):
-        c, r = self.c, self.robot
-        c.setJointMotorControlArray(r, self.jidx, self.pb.TORQUE_CONTROL, forces=tau.tolist())
+        self._set_tau(forces=tau)
         if force is not None:
-            com, _ = c.getBasePositionAndOrientation(r)
-            c.applyExternalForce(r, -1, force.tolist(), com, self.pb.WORLD_FRAME)
-            c.applyExternalTorque(r, -1, torque.tolist(), self.pb.WORLD_FRAME)
-        c.stepSimulation()
+            com, _ = self._base()
+            self._force(force, com, self.pb.WORLD_FRAME)
+            self._torque(torque, self.pb.WORLD_FRAME)
+        self._step()
 
     def state(self):
         c, r = self.c, self.robot
@@ -132,7 +142,7 @@ class _World:
         pos = np.array(com) - _rot(quat, self.com_local)
         v_com, ang_w = (np.array(v) for v in c.getBaseVelocity(r))
         lin = v_com + np.cross(ang_w, pos - np.array(com))
-        q, qd = self.joint_states()
+        q, qd = (np.array(v) for v in self.joint_states())
         feet = np.zeros((len(self.foot_links), 3))
         foot_pos = np.zeros((len(self.foot_links), 3))
         trunk = False
@@ -213,20 +223,29 @@ def _worker(conn, spec, patches, tiles):
             if cmd == "step":
                 jt, wv, wrench, substeps = arg
                 act.set_targets(jt, wv)
+                q = np.empty((n, act.kp.shape[1]))
+                qd = np.empty_like(q)
+                if wrench is None:
+                    has, wf, wt = [False] * n, None, None
+                else:
+                    has = (np.any(wrench[0] != 0, 1) | np.any(wrench[1] != 0, 1)).tolist()
+                    wf, wt = wrench[0].tolist(), wrench[1].tolist()
                 for _ in range(substeps):
-                    js = [w.joint_states() for w in worlds]
-                    q = np.array([s[0] for s in js])
-                    qd = np.array([s[1] for s in js])
+                    for i, w in enumerate(worlds):
+                        q[i], qd[i] = w.joint_states()
                     tau = actuate(act.q_target, act.v_target, q, qd, act.kp, act.kd, act.wheel_mask,
                                   act.effort, act.vmax, act.strength)
+                    taus = tau.tolist()
                     for i, w in enumerate(worlds):
-                        w.apply(tau[i], None if wrench is None else wrench[0][i],
-                                None if wrench is None else wrench[1][i])
+                        # a zero wrench needs no calls
+                        w.apply(taus[i], wf[i] if has[i] else None, wt[i] if has[i] else None)
                 for i, w in enumerate(worlds):
                     w.torque[:] = tau[i]
                 conn.send(("ok", None))
             elif cmd == "state":
-                conn.send(("ok", [w.state() for w in worlds]))
+                rows = [w.state() for w in worlds]
+                conn.send(("ok", [np.stack([r[k] for r in rows]) if k != 8 else np.array([r[8] for r in rows])
+                                  for k in range(10)]))
             elif cmd == "reset":
                 for i, args in arg:
                     worlds[i].reset(*args)
@@ -240,7 +259,7 @@ def _worker(conn, spec, patches, tiles):
             elif cmd == "raw":
                 for _ in range(arg):
                     for w in worlds:
-                        w.c.stepSimulation()
+                        w._step()
                 conn.send(("ok", None))
             elif cmd == "render":
                 i, wd, ht, cam = arg
@@ -364,11 +383,11 @@ class PybulletBackend:
         self._call(msgs)
 
     def state(self) -> RobotState:
-        rows = [s for part in self._call([("state", None)] * self.num_workers) for s in part]
-        f = lambda i: np.stack([r[i] for r in rows])  # noqa: E731
+        parts = self._call([("state", None)] * self.num_workers)
+        f = lambda i: np.concatenate([p[i] for p in parts])  # noqa: E731
         return RobotState(base_pos=f(0), base_quat=f(1), base_lin_vel=f(2), base_ang_vel=f(3),
                           joint_pos=f(4), joint_vel=f(5), joint_torque=f(6), contact_forces=f(7),
-                          trunk_contact=np.array([r[8] for r in rows]), foot_pos=f(9))
+                          trunk_contact=f(8), foot_pos=f(9))
 
     def randomize(self, env_ids, params):
         env_ids = np.asarray(env_ids, dtype=np.int64)

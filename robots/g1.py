@@ -56,6 +56,12 @@ def processed_urdf() -> tuple[Path, str]:
     for j in LOCKED:
         text = text.replace(f'<joint name="{j}" type="revolute">', f'<joint name="{j}" type="fixed">')
     text = text.replace("package://example-robot-data/robots/", str(robots_dir) + "/")
+    # empty sensor-frame links: PyBullet would give each a default 1 kg, MuJoCo 0 kg; make them
+    # 1 g each (as the URDF's own pelvis_contour_link) in both, so both see 33.345 kg; lighter
+    # frames made PyBullet's articulated solver blow up in free fall
+    text = re.sub(r'<link name="([^"]+)"></link>',
+                  r'<link name="\1"><inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.001"/>'
+                  r'<inertia ixx="1e-7" ixy="0" ixz="0" iyy="1e-7" iyz="0" izz="1e-7"/></inertial></link>', text)
     text = text.replace('<robot name="g1_29dof_rev_1_0">',
                         '<robot name="g1_23dof">\n  <mujoco><compiler discardvisual="false" '
                         'fusestatic="false"/></mujoco>', 1)
