@@ -148,12 +148,18 @@ class StageSchedule:
     """The 2/3 rule over rollout statistics (paper Sec. II-D), monotone by default.
 
     After each rollout: frac1 = fraction of env-steps with h > h1, frac2 with h > h2.
-    0 -> 1 when frac1 > 2/3; 1 -> 2 when frac2 > 2/3 and the rollout's mean assist force is
-    below `force_gate` (N). The force law's h_cmd is the current stage's target height."""
+    0 -> 1 when frac1 > 2/3 (and the mean assist force is below `force_gate_stage1`, default
+    off); 1 -> 2 when frac2 > 2/3 and the rollout's mean assist force is below `force_gate` (N). The force law's h_cmd is the current stage's target height."""
 
     def __init__(self, heights, force_gate: float, fraction: float = 2 / 3,
-                 allow_regression: bool = False, single_stage: int | None = None, smoothing: float = 0.1):
+                 allow_regression: bool = False, single_stage: int | None = None, smoothing: float = 0.1,
+                 force_gate_stage1: float = float("inf")):
         self.heights = tuple(heights)
+        # With the assist floating the robot near h_cmd, the height-only 0 -> 1 rule passes as
+        # soon as training starts and r^u (whose wheel-force term teaches the wheels to carry
+        # the weight) is never trained; an optional force gate keeps stage 0 until the robot
+        # carries part of its weight.
+        self.force_gate_stage1 = force_gate_stage1
         # The rollout statistics are smoothed (EMA, ~10 rollouts): all envs start lying at the
         # same time, and the assist launches them in phase, so one rollout caught at the top
         # of that synchronized bounce passed every gate within 4 iterations.
@@ -179,7 +185,7 @@ class StageSchedule:
         self.ema += self.smoothing * (x - self.ema)
         frac1, frac2, mean_force = self.ema
         want = 0
-        if frac1 > self.fraction:
+        if frac1 > self.fraction and mean_force < self.force_gate_stage1:
             want = 1
             if frac2 > self.fraction and mean_force < self.force_gate:
                 want = 2

@@ -91,7 +91,8 @@ class FallRecoveryTask:
         self.rewards = RewardTable(dt=POLICY_DT)
         self.schedule = StageSchedule(sp.stage_heights, cfg.force_gate_mg * self.weight,
                                       allow_regression=cfg.allow_stage_regression,
-                                      single_stage=cfg.single_stage)
+                                      single_stage=cfg.single_stage,
+                                      force_gate_stage1=cfg.force_gate_mg_stage1 * self.weight)
         self.curriculum = ForceCurriculum(cfg.curriculum) if cfg.assist == "curriculum" else None
         self.iteration = 0
         self.sim_failures = 0
@@ -367,7 +368,8 @@ class FallRecoveryTask:
         s1, s2, fsum, cnt = self._stats
         cnt = max(cnt, 1)
         stats = {"frac_above_h1": s1 / cnt, "frac_above_h2": s2 / cnt, "mean_force": fsum / cnt}
-        self.schedule.update(stats["frac_above_h1"], stats["frac_above_h2"], stats["mean_force"])
+        if self._stats[3] > 0:   # a rollout entirely inside the unactuated window says nothing
+            self.schedule.update(stats["frac_above_h1"], stats["frac_above_h2"], stats["mean_force"])
         stats["stage"] = self.stage
         self._stats[:] = 0.0
         if iteration is not None:

@@ -38,7 +38,9 @@ def configs_for(method, robot, backend, terrain, num_envs, iterations, seed, net
     task_kw = dict(robot=robot, backend=backend, terrain=terrain, num_envs=num_envs, seed=seed,
                    force=force, curriculum=curriculum)
     task_kw.update(method.task)
-    ppo_kw = dict(network=network, device=device)
+    # exploration noise std 0.5 (x action scale 0.6 rad on the leg pitch joints): with 1.0 the
+    # PD-driven joint accelerations made Table II's dof_acc term the largest of all
+    ppo_kw = dict(network=network, device=device, init_std=0.5)
     ppo_kw.update(method.learner)
     return TaskConfig(**task_kw), PPOConfig(**ppo_kw)
 

@@ -93,3 +93,9 @@ def test_stage_schedule_smooths_over_rollouts():
     for _ in range(6):
         s.update(1.0, 1.0, 0.0)
     assert s.stage >= 1
+
+
+def test_stage_zero_force_gate():
+    s = StageSchedule((0.4, 0.6, 0.75), force_gate=95.0, smoothing=1.0, force_gate_stage1=163.0)
+    assert s.update(0.9, 0.9, 200.0) == 0          # floated above h1 by the assist: stays in r^u
+    assert s.update(0.9, 0.9, 150.0) == 1
