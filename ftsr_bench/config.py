@@ -50,7 +50,7 @@ class TaskConfig:
     force_target: str = "final"          # h_cmd of Eq. 4: "final" (h3 always, as the authors' release)
                                          # or "stage" (the current stage's target, the paper's text)
     force_gate_mg: float = 0.35          # stage 1 -> 2 needs mean force < 0.35 m g
-    force_gate_mg_stage1: float = 0.6    # stage 0 -> 1 needs mean force < 0.6 m g (see rewards.py)
+    force_gate_mg_stage1: float = float("inf")  # optional force gate on stage 0 -> 1 (m g units)
     relative_actions: bool = False       # HoST: target = q + beta * scale * a
     action_clip: float = 4.0
     history: int = 5

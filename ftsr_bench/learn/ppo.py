@@ -265,15 +265,15 @@ class PPO:
         cfg, M = self.cfg, obs["policy"].shape[0]
         mb = M // cfg.minibatches
         total, n = 0.0, 0
+        with torch.no_grad():   # targets: the detached teacher latents, computed once
+            z_target = self.policy.teacher_encoder(self.policy._n(obs, "teacher"))
+            history = self.policy._history(obs)
         for _ in range(cfg.student_epochs):
             perm = torch.randperm(M, device=self.device)
             for i in range(cfg.minibatches):
                 idx = perm[i * mb:(i + 1) * mb]
-                o = {k: v[idx] for k, v in obs.items()}
-                with torch.no_grad():
-                    z_t = self.policy.teacher_encoder(self.policy._n(o, "teacher"))
-                z_s = self.policy.student_encoder(self.policy._history(o))
-                loss = ((z_s - z_t) ** 2).mean()
+                z_s = self.policy.student_encoder(history[idx])
+                loss = ((z_s - z_target[idx]) ** 2).mean()
                 self.student_optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 self.student_optimizer.step()
