@@ -46,7 +46,8 @@ METHODS = {m.name: m for m in (
            learner={"use_costs": False, "reward_groups": ("task", "regularization", "style"),
                     "group_weights": (2.5, 0.1, 1.0)}, learner_class=TaskPPO),
     Method("no_force", task={"assist": "none"}, learner={"use_costs": False}, learner_class=TaskPPO),
-    Method("walk_pretrain", task={"assist": "none", "standing_reset": True, "single_stage": 2},
+    Method("walk_pretrain", task={"assist": "none", "standing_reset": True, "single_stage": 2,
+                                  "unactuated_s": 0.0},
            learner={"use_costs": False}),
 )}
 

@@ -319,9 +319,16 @@ class PPO:
                 "ppo_config": asdict(self.cfg), "torch_rng": torch.get_rng_state()}
 
     def load_state_dict(self, d, weights_only_policy: bool = False):
-        self.policy.load_state_dict(d["policy"])
         if weights_only_policy:
+            # warm start: every matching tensor is taken; critics the source lacks (e.g. the
+            # cost critics when starting from `walk_pretrain`) keep their fresh initialization
+            own = self.policy.state_dict()
+            take = {k: v for k, v in d["policy"].items() if k in own and own[k].shape == v.shape}
+            own.update(take)
+            self.policy.load_state_dict(own)
+            self.warm_start_missing = sorted(set(own) - set(take))
             return
+        self.policy.load_state_dict(d["policy"])
         self.optimizer.load_state_dict(d["optimizer"])
         if self.student_optimizer is not None and d.get("student_optimizer"):
             self.student_optimizer.load_state_dict(d["student_optimizer"])
