@@ -92,6 +92,7 @@ def build_parser():
     e.add_argument("--command", type=_range("command", -2.0, 2.0, float), default=None,
                    help="moving variant: forward speed command (m/s) after standing")
     e.add_argument("--num-envs", type=_range("num-envs", 1, 4096), default=200)
+    e.add_argument("--standing", action="store_true", help="start standing (balance test of a warm start)")
     e.add_argument("--json", default=None)
 
     r = sub.add_parser("render", help="render a recovery video (WebM)")
@@ -169,7 +170,8 @@ def _dispatch(args):
     if args.cmd == "eval":
         from .evaluate import evaluate_checkpoint
         res = evaluate_checkpoint(args.checkpoint, args.backend, args.terrain, args.episodes, args.seed,
-                                  pose=args.pose, command=args.command, num_envs=args.num_envs)
+                                  pose=args.pose, command=args.command, num_envs=args.num_envs,
+                                  standing=args.standing)
         print(json.dumps(res, indent=1))
         if args.json:
             _write_json(args.json, res)

@@ -8,7 +8,9 @@ import json
 import time
 from pathlib import Path
 
-SHIPPED = Path(__file__).resolve().parent.parent / "checkpoints" / "ftsr_wheeled_biped.pt"
+CHECKPOINTS = Path(__file__).resolve().parent.parent / "checkpoints"
+SHIPPED = CHECKPOINTS / "ftsr_wheeled_biped.pt"
+WARM_START = CHECKPOINTS / "walk_pretrain_wheeled_biped.pt"
 
 
 def demo(out: Path, quick: bool = False) -> int:
@@ -31,7 +33,17 @@ def demo(out: Path, quick: bool = False) -> int:
         lines += [f"No shipped checkpoint: trained `ftsr` for {iters} iterations here (a policy this short "
                   "does not stand up yet; it shows the pipeline).", ""]
     episodes = 16 if quick else 100
-    results = {}
+    results, warm = {}, {}
+    if WARM_START.exists():
+        print(f"evaluating the shipped walking warm start {WARM_START.name} (standing starts, 0.8 m/s command) ...")
+        lines += ["## Shipped walking warm start (balance from standing, commanded 0.8 m/s, 10 s)", "",
+                  "| backend | success % | episodes |", "|---|---|---|"]
+        for backend in ("mujoco", "pybullet"):
+            r = evaluate_checkpoint(WARM_START, backend, "flat", episodes, seed=2026, num_envs=min(episodes, 100),
+                                    standing=True, command=0.8)
+            warm[backend] = r
+            lines.append(f"| {backend} | {r['success_rate']:.1f} | {r['episodes']} |")
+        lines.append("")
     for backend in ("mujoco", "pybullet"):
         print(f"evaluating {ckpt.name} on {backend} ({episodes} episodes, no assist, all four poses) ...")
         results[backend] = evaluate_checkpoint(ckpt, backend, "flat", episodes, seed=2026,
@@ -52,7 +64,7 @@ def demo(out: Path, quick: bool = False) -> int:
     tmp = report.with_suffix(".tmp")
     tmp.write_text("\n".join(lines) + "\n")
     tmp.replace(report)
-    (out / "results.json").write_text(json.dumps({"eval": results, "bench": bench}, indent=1))
+    (out / "results.json").write_text(json.dumps({"eval": results, "warm_start": warm, "bench": bench}, indent=1))
     print("\n".join(lines))
     print(f"\nreport: {report}\nvideo: {video}\nresults: {out / 'results.json'}")
     return 0

@@ -73,7 +73,8 @@ def _pre_reset(info, key, current):
 
 
 def evaluate(ac, task_cfg: TaskConfig, backend, terrain, episodes, seed, pose=None, command=None,
-             num_envs=200, as_teacher=False, randomize=True):
+             num_envs=200, as_teacher=False, randomize=True, standing=False):
+    """standing=True evaluates balance from standing resets instead of recovery (warm starts)."""
     """Runs `episodes` episodes of 10 s; returns the summary dict (public JSON keys)."""
     per_env_all = []
     remaining, round_ = episodes, 0
@@ -83,6 +84,8 @@ def evaluate(ac, task_cfg: TaskConfig, backend, terrain, episodes, seed, pose=No
         cfg = dataclasses.replace(
             task_cfg, backend=backend, terrain=terrain, num_envs=n, seed=seed + 1000 * round_,
             assist="none", episode_s=EVAL_EPISODE_S, pose=pose, balanced_poses=pose is None,
+            # the protocol is fixed whatever the policy was trained on (e.g. standing resets)
+            standing_reset=standing, unactuated_s=0.0 if standing else TaskConfig.unactuated_s,
             fixed_command=None if command is None else (float(command), 0.0, 0.0),
             student_fraction=0.0 if as_teacher else 1.0, randomize=randomize, spawn_type=spawn_type,
             single_stage=2 if command is not None else task_cfg.single_stage)
@@ -102,17 +105,17 @@ def evaluate(ac, task_cfg: TaskConfig, backend, terrain, episodes, seed, pose=No
         out["per_pose_success"] = {p: float(100 * per_env["success"][idx % 4 == i].mean())
                                    for i, p in enumerate(POSES) if np.any(idx % 4 == i)}
     out.update({"backend": backend, "terrain": terrain, "seed": seed, "command": command,
-                "randomized": randomize})
+                "randomized": randomize, "start": "standing" if standing else "fallen"})
     return out
 
 
 def evaluate_checkpoint(path, backend="mujoco", terrain="flat", episodes=200, seed=12345, pose=None,
-                        command=None, num_envs=200, randomize=True):
+                        command=None, num_envs=200, randomize=True, standing=False):
     import baselines
     ac, task_cfg, _, d = policy_from_checkpoint(path)
     as_teacher = baselines.METHODS[d["method"]].eval_as_teacher if d["method"] in baselines.METHODS else False
     res = evaluate(ac, task_cfg, backend, terrain, episodes, seed, pose, command, num_envs,
-                   as_teacher=as_teacher, randomize=randomize)
+                   as_teacher=as_teacher, randomize=randomize, standing=standing)
     res.update({"checkpoint": str(path), "method": d["method"],
                 "iteration": int(d["state"].get("iteration", 0))})
     return res

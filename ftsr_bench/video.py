@@ -65,7 +65,8 @@ def episode_frames(checkpoint, backend, pose, robot="wheeled_biped", terrain="fl
             obs, *_ = task.step(a)
             if k % 2 == 0:
                 img = task.backend.render(0, width, height)
-                frames.append(_overlay(img, [label or f"{method}", f"{backend}  pose={pose}",
+                start = "standing start" if cfg.standing_reset else f"pose={pose}"
+                frames.append(_overlay(img, [label or f"{method}", f"{backend}  {start}",
                                              f"t={(k + 1) * 0.02:4.2f}s  h={task.height[0]:.2f}m"]))
     finally:
         task.backend.close()
