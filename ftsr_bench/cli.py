@@ -72,6 +72,8 @@ def build_parser():
     t.add_argument("--iterations", type=_range("iterations", 1, 1_000_000), default=800)
     t.add_argument("--t-tag", type=_range("t-tag", 1, 1_000_000), default=None,
                    help="iteration at which assistance ends (default 3/8 of --iterations)")
+    t.add_argument("--f-max-mg", type=_range("f-max-mg", 0.0, 5.0, float), default=1.47,
+                   help="F_max of Eq. 4 in units of the robot's weight (default 1.47 m g)")
     t.add_argument("--seed", type=_range("seed", 0, 2**31 - 1), default=0)
     t.add_argument("--network", type=_choice("network", ("cpu", "paper")), default="cpu")
     t.add_argument("--device", type=_choice("device", ("cpu", "cuda")), default="cpu")
@@ -162,7 +164,8 @@ def _dispatch(args):
         from .train import configs_for, train
         method = baselines.get(args.method)
         task_cfg, ppo_cfg = configs_for(method, args.robot, args.backend, args.terrain, args.num_envs,
-                                        args.iterations, args.seed, args.network, args.device, args.t_tag)
+                                        args.iterations, args.seed, args.network, args.device, args.t_tag,
+                                        f_max_mg=args.f_max_mg)
         out = args.out or f"runs/{args.method}_{args.robot}_{args.backend}_s{args.seed}"
         train(method, task_cfg, ppo_cfg, args.iterations, Path(out), args.seed, args.resume, args.init_from,
               args.checkpoint_every, args.keep_every, progress=not args.no_progress)

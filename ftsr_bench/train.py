@@ -26,13 +26,13 @@ def build(method, task_cfg: TaskConfig, ppo_cfg: PPOConfig, seed: int):
 
 
 def configs_for(method, robot, backend, terrain, num_envs, iterations, seed, network="cpu",
-                device="cpu", t_tag=None):
+                device="cpu", t_tag=None, f_max_mg=1.47):
     import robots
     spec = robots.get(robot)
     t_tag = t_tag or max(1, int(round(iterations * 3 / 8)))
     # F_max ~1.47 m g (400 N on the 27.7 kg wheeled biped), mu = 8 / m
     mass = spec.total_mass or 35.0
-    force = ForceGuidanceConfig(f_max=round(1.47 * mass * 9.81, 1), mu=8.0, t_max=10.0, t_tag=t_tag)
+    force = ForceGuidanceConfig(f_max=round(f_max_mg * mass * 9.81, 1), mu=8.0, t_max=10.0, t_tag=t_tag)
     from .force import ForceCurriculumConfig
     curriculum = ForceCurriculumConfig(f_start=round(0.6 * mass * 9.81, 1), success_height=spec.success_height)
     task_kw = dict(robot=robot, backend=backend, terrain=terrain, num_envs=num_envs, seed=seed,
