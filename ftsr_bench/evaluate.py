@@ -29,10 +29,15 @@ def policy_from_checkpoint(path):
             "critic": len(GRID_X) * len(GRID_Y) + 4, "history": obs_dim * task_cfg.history}
     n_heads = max(1, len(ppo_cfg.reward_groups))
     policy_state = d["state"]["policy"]
-    n_values = sum(1 for k in policy_state if k.startswith("critics.") and k.endswith(".0.weight"))
     hidden, enc = NETWORK_PRESETS[ppo_cfg.network]
+    if ppo_cfg.shared_critic and any(k.startswith("critic.") for k in policy_state):
+        last = max(int(k.split(".")[1]) for k in policy_state if k.startswith("critic."))
+        n_values = policy_state[f"critic.{last}.weight"].shape[0]
+    else:
+        n_values = sum(1 for k in policy_state if k.startswith("critics.") and k.endswith(".0.weight"))
     ac = ActorCritic(dims, J, hidden, enc, max(n_values, n_heads), ppo_cfg.teacher_student,
-                     ppo_cfg.latent_dim, ppo_cfg.init_std, ppo_cfg.min_std, ppo_cfg.normalize_obs)
+                     ppo_cfg.latent_dim, ppo_cfg.init_std, ppo_cfg.min_std, ppo_cfg.normalize_obs,
+                     ppo_cfg.shared_critic)
     try:
         ac.load_state_dict(policy_state)
     except RuntimeError as e:

@@ -40,7 +40,8 @@ def configs_for(method, robot, backend, terrain, num_envs, iterations, seed, net
     task_kw.update(method.task)
     # exploration noise std 0.5 (x action scale 0.6 rad on the leg pitch joints): with 1.0 the
     # PD-driven joint accelerations made Table II's dof_acc term the largest of all
-    ppo_kw = dict(network=network, device=device, init_std=0.5)
+    # the CPU preset also shares one critic trunk between the reward and cost values
+    ppo_kw = dict(network=network, device=device, init_std=0.5, shared_critic=network == "cpu")
     ppo_kw.update(method.learner)
     return TaskConfig(**task_kw), PPOConfig(**ppo_kw)
 

@@ -9,7 +9,7 @@ import baselines
 from ftsr_bench.train import build, configs_for
 
 out = {}
-for n in (256, 1024):
+for n in (256, 512, 1024):
     for net in ("cpu", "paper"):
         m = baselines.get("ftsr")
         t, p = configs_for(m, "wheeled_biped", "mujoco", "flat", n, 100, 0, network=net)

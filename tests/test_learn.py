@@ -64,7 +64,7 @@ def test_mixed_advantage_formula():
     # after t_tag the costs are zero: A_bar = std(A_r)
     b["costs"] = torch.zeros(T, N, 2)
     assert np.allclose(ftsr.combine_advantages(b).numpy(), std(ar))
-    assert ftsr.num_costs == 2 and ftsr.policy.critics.__len__() == 3
+    assert ftsr.num_costs == 2 and ftsr.policy(ftsr.obs)[2].shape[1] == 3   # reward + C1 + C2 values
 
 
 def test_routing_gradients_and_student_mse():

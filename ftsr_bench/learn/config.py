@@ -29,6 +29,7 @@ class PPOConfig:
     lr_max: float = 1e-2
     # policy
     network: str = "cpu"
+    shared_critic: bool = False         # one critic trunk with a value head per critic (CPU speed)
     init_std: float = 1.0
     min_std: float = 0.05
     normalize_obs: bool = True

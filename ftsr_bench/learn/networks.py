@@ -51,7 +51,7 @@ class ActorCritic(nn.Module):
 
     def __init__(self, dims: dict, action_dim: int, hidden, enc_hidden, num_values: int,
                  teacher_student: bool, latent_dim: int, init_std: float, min_std: float,
-                 normalize: bool):
+                 normalize: bool, shared_critic: bool = False):
         super().__init__()
         self.ts = teacher_student and "teacher" in dims
         self.has_critic_obs = "critic" in dims
@@ -65,7 +65,13 @@ class ActorCritic(nn.Module):
             self.student_encoder = mlp(dims["history"], enc_hidden, latent_dim)
         self.actor = mlp(self.latent + dims["policy"], hidden, action_dim)
         critic_in = self.latent + dims["policy"] + (dims["critic"] if self.has_critic_obs else 0)
-        self.critics = nn.ModuleList([mlp(critic_in, hidden, 1) for _ in range(num_values)])
+        self.shared_critic = shared_critic and num_values > 1
+        if self.shared_critic:
+            # one trunk, one linear value head per critic (reward, C1, C2): a third of the
+            # critic FLOPs, which are ~3/4 of the update on a CPU
+            self.critic = mlp(critic_in, hidden, num_values)
+        else:
+            self.critics = nn.ModuleList([mlp(critic_in, hidden, 1) for _ in range(num_values)])
         self.log_std = nn.Parameter(torch.full((action_dim,), float(init_std)).log())
         self.min_log_std = float(torch.tensor(min_std).log())
 
@@ -114,7 +120,7 @@ class ActorCritic(nn.Module):
             parts.append(self._n(obs, "critic"))
         parts.append(self._n(obs, "policy"))
         c_in = torch.cat(parts, -1)
-        values = torch.cat([c(c_in) for c in self.critics], -1)
+        values = self.critic(c_in) if self.shared_critic else torch.cat([c(c_in) for c in self.critics], -1)
         return mean, self.std().expand_as(mean), values
 
     def act_mean(self, obs):

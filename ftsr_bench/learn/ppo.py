@@ -65,7 +65,8 @@ class PPO:
         hidden, enc_hidden = NETWORK_PRESETS[cfg.network]
         self.policy = ActorCritic(self.dims, self.action_dim, hidden, enc_hidden,
                                   self.num_reward_heads + self.num_costs, cfg.teacher_student,
-                                  cfg.latent_dim, cfg.init_std, cfg.min_std, cfg.normalize_obs).to(self.device)
+                                  cfg.latent_dim, cfg.init_std, cfg.min_std, cfg.normalize_obs,
+                                  cfg.shared_critic).to(self.device)
         # E_s has its own optimizer (Algorithm 1: MSE epochs after the PPO update); lists, not
         # sets, so the parameter order (and so a resumed optimizer state) is deterministic
         student = list(self.policy.student_encoder.parameters()) if self.policy.ts else []
