@@ -60,7 +60,7 @@ def build_spec(robot_spec, terrain) -> mujoco.MjSpec:
         act.gainprm[0] = 1.0
         act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
     # an accelerometer makes MuJoCo compute cfrc_ext (contact wrench per body) every step
-    site = base.add_site(name="imu")
+    base.add_site(name="imu")
     spec.add_sensor(name="imu_acc", type=mujoco.mjtSensor.mjSENS_ACCELEROMETER,
                     objtype=mujoco.mjtObj.mjOBJ_SITE, objname="imu")
     # terrain
@@ -107,8 +107,6 @@ class MujocoBackend:
     def __init__(self, robot_spec, terrain, num_envs, seed=0, nthread=0):
         self.spec, self.terrain, self.num_envs = robot_spec, terrain, num_envs
         self.model = build_spec(robot_spec, terrain).compile()
-        if not terrain.is_flat:   # MjSpec's hfield userdata fills hfield_data
-            pass
         self.batch = mjb.Batch(self.model, num_envs, nthread=nthread, persistent=True)
         m = self.model
         self.total_mass = float(m.body_subtreemass[m.body(robot_spec.base_link).id])

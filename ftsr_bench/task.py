@@ -43,11 +43,10 @@ import numpy as np
 import backends
 import robots
 
-from .config import POSES, TaskConfig
+from .config import POSES, DomainRandomization, TaskConfig
 from .force import ForceCurriculum, assist_costs, assist_wrench
 from .rewards import RewardInputs, RewardTable, StageSchedule
-from .rotations import (projected_gravity, quat_from_euler, quat_mul, quat_rotate,
-                        quat_rotate_inverse, yaw_of)
+from .rotations import projected_gravity, quat_from_euler, quat_rotate_inverse, yaw_of
 from .terrain import Terrain
 
 POLICY_DT = 0.02
@@ -58,6 +57,7 @@ GRID_X = np.linspace(-0.8, 0.8, 17)
 GRID_Y = np.linspace(-0.5, 0.5, 11)
 CONTACT_THRESHOLD = 1.0  # N
 _GRID = tuple(g.ravel()[None] for g in np.meshgrid(GRID_X, GRID_Y, indexing="ij"))
+_DR = DomainRandomization()   # the paper's DR table
 
 
 class FallRecoveryTask:
@@ -222,7 +222,7 @@ class FallRecoveryTask:
         self.lin_body = quat_rotate_inverse(s.base_quat, s.base_lin_vel)
 
     def _observe(self, ids):
-        s, sp = self.state, self.spec
+        s = self.state
         q = s.base_quat[ids]
         policy = np.concatenate([
             s.base_ang_vel[ids] * 0.25, self.proj_g[ids], self.commands[ids] * np.array([2.0, 2.0, 0.25]),
@@ -418,7 +418,3 @@ class FallRecoveryTask:
         if self.curriculum is not None and "curriculum" in d:
             self.curriculum.load_state_dict(d["curriculum"])
 
-
-from .config import DomainRandomization as _DRC  # noqa: E402
-
-_DR = _DRC()

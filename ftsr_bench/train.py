@@ -3,14 +3,10 @@ periodic atomic checkpoints, exact resume, warm start."""
 from __future__ import annotations
 
 import csv
-import dataclasses
 import json
-import os
 import sys
 import time
 from pathlib import Path
-
-import torch
 
 from . import checkpoint
 from .config import TaskConfig
@@ -145,4 +141,4 @@ def export_weights(src, dst):
     checkpoint.save(dst, d["method"], task_cfg, ppo_cfg, d["state"], weights_only=True)
 
 
-__all__ = ["train", "configs_for", "build", "dataclasses", "os", "torch"]
+__all__ = ["train", "configs_for", "build", "save_checkpoint", "export_weights"]

@@ -11,7 +11,6 @@ and the iteration counter of the force schedule.
 from __future__ import annotations
 
 import numpy as np
-import torch
 
 from ..rewards import REWARD_GROUPS
 from .ppo import PPO, standardize
@@ -103,4 +102,4 @@ class FTSR(TaskPPO):
         return {"adv/mean": float(b["advantages"].mean()), "adv/std": float(b["advantages"].std())}
 
 
-__all__ = ["TaskPPO", "FTSR", "torch"]
+__all__ = ["TaskPPO", "FTSR"]
