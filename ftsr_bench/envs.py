@@ -9,8 +9,6 @@
 """
 from __future__ import annotations
 
-import dataclasses
-
 import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -88,6 +86,3 @@ def make_parallel_env(robot="wheeled_biped", backend="mujoco", terrain="flat", n
     return FallRecoveryParallelEnv(TaskConfig(robot=robot, backend=backend, terrain=terrain,
                                               num_envs=num_envs, seed=seed, **kw))
 
-
-def with_overrides(cfg: TaskConfig, **kw) -> TaskConfig:
-    return dataclasses.replace(cfg, **kw)

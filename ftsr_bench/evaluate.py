@@ -49,16 +49,20 @@ def policy_from_checkpoint(path):
     return ac, task_cfg, ppo_cfg, d
 
 
+def policy_actions(ac, obs, as_teacher=False):
+    """Deterministic actions (numpy) of the task's observation groups; the student path
+    (proprioception + history) unless as_teacher."""
+    n = len(obs["policy"])
+    with torch.no_grad():
+        g = {k: torch.as_tensor(v, dtype=torch.float32) for k, v in obs.items()}
+        g["is_student"] = torch.full((n,), not as_teacher, dtype=torch.bool)
+        return ac.act_mean(g).numpy()
+
+
 def run_policy(ac, task, steps, as_teacher=False, metrics=None, on_step=None):
-    n = task.num_envs
-    is_student = torch.full((n,), not as_teacher, dtype=torch.bool)
     obs = task.obs
     for _ in range(steps):
-        with torch.no_grad():
-            g = {k: torch.as_tensor(v, dtype=torch.float32) for k, v in obs.items()}
-            g["is_student"] = is_student
-            mean = ac.act_mean(g)
-        obs, _, _, _, info = task.step(mean.numpy())
+        obs, _, _, _, info = task.step(policy_actions(ac, obs, as_teacher))
         if metrics is not None:
             s = task.state
             # the metrics need the pre-reset state of envs that just finished

@@ -37,7 +37,6 @@ def episode_frames(checkpoint, backend, pose, robot="wheeled_biped", terrain="fl
                    width=480, height=360, label=None):
     """Frames (RGB) of one evaluation episode (no assist) of the checkpoint's student policy,
     or of the passive robot when checkpoint is None."""
-    import torch
     ac, method = None, "passive (zero action)"
     if checkpoint is not None:
         from .evaluate import policy_from_checkpoint
@@ -56,10 +55,8 @@ def episode_frames(checkpoint, backend, pose, robot="wheeled_biped", terrain="fl
         obs = task.obs
         for k in range(int(round(seconds / 0.02))):
             if ac is not None:
-                with torch.no_grad():
-                    g = {kk: torch.as_tensor(v, dtype=torch.float32) for kk, v in obs.items()}
-                    g["is_student"] = torch.ones(1, dtype=torch.bool)
-                    a = ac.act_mean(g).numpy()
+                from .evaluate import policy_actions
+                a = policy_actions(ac, obs)
             else:
                 a = np.zeros((1, task.action_dim))
             obs, *_ = task.step(a)

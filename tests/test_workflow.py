@@ -39,8 +39,9 @@ CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 
 
 @pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is installed by .ci/run")
-def test_webm_plays_in_headless_chromium(tmp_path):
-    out = render_episode(None, "mujoco", "front", tmp_path / "v.webm", seconds=2.0, width=160, height=120)
+@pytest.mark.parametrize("backend", ["mujoco", "pybullet"])
+def test_webm_plays_in_headless_chromium(tmp_path, backend):
+    out = render_episode(None, backend, "front", tmp_path / "v.webm", seconds=2.0, width=160, height=120)
     page = tmp_path / "p.html"
     page.write_text("""<html><body><video id=v src="v.webm" muted autoplay></video><pre id=o>pending</pre>
 <script>const v=document.getElementById('v');
@@ -58,6 +59,16 @@ v.addEventListener('error',()=>{document.getElementById('o').textContent='error 
     dur = float(text.split()[0])
     assert abs(dur - 2.0) < 0.15
     assert "width=160" in text and "height=120" in text
+
+
+def test_grid_video_puts_backends_side_by_side(tmp_path):
+    from ftsr_bench.video import render_grid
+    out = render_grid([{"backend": "mujoco", "pose": "back", "label": "mujoco"},
+                       {"backend": "pybullet", "pose": "back", "label": "pybullet"}],
+                      tmp_path / "grid.webm", seconds=0.5, width=120, height=90)
+    frames, _ = _decode(out)
+    assert len(frames) == 13 and frames[0].shape == (90, 240, 3)
+    assert frames[0][:, :120].std() > 5 and frames[0][:, 120:].std() > 5   # both halves show a scene
 
 
 @pytest.fixture(scope="module")

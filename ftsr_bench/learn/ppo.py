@@ -81,7 +81,6 @@ class PPO:
         self._ep_length = np.zeros(self.num_envs, dtype=np.int64)
         self.episode_returns: list[float] = []   # completed episodes (undiscounted, env reward)
         self.episode_lengths: list[int] = []
-        self.np_rng = np.random.default_rng(seed)
 
     # -- env adapter (the one numpy -> torch conversion point) -----------------------------
     def _t(self, x):
@@ -134,7 +133,6 @@ class PPO:
         cfg, T, N = self.cfg, self.cfg.num_steps, self.num_envs
         buf = {"obs": [], "actions": [], "logp": [], "mean": [], "std": [], "values": [],
                "rewards": [], "costs": [], "dones": [], "next_values": []}
-        self.ep_infos = []
         for t in range(T):
             obs = self.obs
             self.policy.update_normalizers(obs)
