@@ -74,9 +74,27 @@ def build_parser():
                    help="iteration at which assistance ends (default 3/8 of --iterations)")
     t.add_argument("--f-max-mg", type=_range("f-max-mg", 0.0, 5.0, float), default=1.47,
                    help="F_max of Eq. 4 in units of the robot's weight (default 1.47 m g)")
+    t.add_argument("--force-schedule", type=_choice("force-schedule", ("time", "adaptive")), default="time",
+                   help="time: s = 1 - it / t_tag (paper); adaptive: s lowered only while the policy succeeds")
+    t.add_argument("--force-scale-start", type=_range("force-scale-start", 0.0, 1.0, float), default=1.0,
+                   help="adaptive schedule: initial s (e.g. when continuing from an assisted policy)")
+    t.add_argument("--adapt-band", type=_band, default=(0.3, 0.5), metavar="LOW,HIGH",
+                   help="adaptive schedule: raise s below LOW, lower it above HIGH (fraction of env-steps above h2)")
+    t.add_argument("--pose-curriculum", action="store_true",
+                   help="sample the fallen poses the policy still fails more often (weights 1 - success + 0.2)")
+    t.add_argument("--assist-dropout", type=_range("assist-dropout", 0.0, 1.0, float), default=0.0,
+                   help="fraction of training episodes with no assistance at all")
+    t.add_argument("--adapt-statistic", type=_choice("adapt-statistic", ("frac_above_h2", "episode_success")),
+                   default="frac_above_h2", help="what --adapt-band applies to")
+    t.add_argument("--initial-stage", type=_range("initial-stage", 0, 2), default=0,
+                   help="stage the reward schedule starts in (when continuing a staged run with --init-from)")
+    t.add_argument("--episode-s", type=_range("episode-s", 1.0, 600.0, float), default=None,
+                   help="training episode length (default 20 s; the lying-idle limit stays 10 s)")
     t.add_argument("--seed", type=_range("seed", 0, 2**31 - 1), default=0)
     t.add_argument("--network", type=_choice("network", ("cpu", "paper")), default="cpu")
     t.add_argument("--device", type=_choice("device", ("cpu", "cuda")), default="cpu")
+    t.add_argument("--update-precision", type=_choice("update-precision", ("float32", "bfloat16")),
+                   default="float32", help="matmul precision of the PPO update (bfloat16: faster on AVX512-BF16 CPUs)")
     t.add_argument("--out", default=None)
     t.add_argument("--resume", action="store_true")
     t.add_argument("--init-from", default=None)
@@ -158,6 +176,16 @@ def main(argv=None):
         return 2
 
 
+def _band(text):
+    try:
+        lo, hi = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid adapt-band {text!r}; valid: LOW,HIGH with 0 <= LOW <= HIGH <= 1") from None
+    if not 0 <= lo <= hi <= 1:
+        raise argparse.ArgumentTypeError(f"invalid adapt-band {text!r}; valid: LOW,HIGH with 0 <= LOW <= HIGH <= 1")
+    return lo, hi
+
+
 def _dispatch(args):
     import baselines
     if args.cmd == "train":
@@ -165,7 +193,12 @@ def _dispatch(args):
         method = baselines.get(args.method)
         task_cfg, ppo_cfg = configs_for(method, args.robot, args.backend, args.terrain, args.num_envs,
                                         args.iterations, args.seed, args.network, args.device, args.t_tag,
-                                        f_max_mg=args.f_max_mg)
+                                        f_max_mg=args.f_max_mg, force_schedule=args.force_schedule,
+                                        episode_s=args.episode_s, force_scale_start=args.force_scale_start,
+                                        initial_stage=args.initial_stage,
+                                        update_precision=args.update_precision, adapt_band=args.adapt_band,
+                                        pose_curriculum=args.pose_curriculum, assist_dropout=args.assist_dropout,
+                                        adapt_statistic=args.adapt_statistic)
         out = args.out or f"runs/{args.method}_{args.robot}_{args.backend}_s{args.seed}"
         train(method, task_cfg, ppo_cfg, args.iterations, Path(out), args.seed, args.resume, args.init_from,
               args.checkpoint_every, args.keep_every, progress=not args.no_progress)

@@ -62,6 +62,10 @@ class TaskConfig:
     terrain_levels: int = 4
     balanced_poses: bool = False         # eval: env i always starts in POSES[i % 4]
     spawn_type: str | None = None        # eval: spawn only on tiles of this terrain type
+    stagger_start: bool = False          # training: first episodes start at a random time step
+    initial_stage: int = 0               # stage the schedule starts in (continuing from weights)
+    pose_curriculum: bool = False        # training: sample the poses the policy still fails more often
+    assist_dropout: float = 0.0          # training: fraction of episodes without any assistance
 
     def __post_init__(self):
         def bad(name, value, valid):
@@ -86,5 +90,9 @@ class TaskConfig:
             bad("episode_s", self.episode_s, "1..600")
         if self.single_stage not in (None, 0, 1, 2):
             bad("single_stage", self.single_stage, "None, 0, 1, 2")
+        if not 0.0 <= self.assist_dropout <= 1.0:
+            bad("assist_dropout", self.assist_dropout, "0..1")
+        if self.initial_stage not in (0, 1, 2):
+            bad("initial_stage", self.initial_stage, "0, 1, 2")
         if not 1 <= self.history <= 50:
             bad("history", self.history, "1..50")

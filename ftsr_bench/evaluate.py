@@ -81,6 +81,20 @@ def _pre_reset(info, key, current):
     return out
 
 
+def eval_config(task_cfg: TaskConfig, backend, terrain, num_envs, seed, pose=None, command=None,
+                as_teacher=False, randomize=True, standing=False, spawn_type=None) -> TaskConfig:
+    """The evaluation protocol's task: fixed whatever the policy was trained with (standing
+    resets, staggered or shortened episodes, assist dropout, pose curriculum are all off)."""
+    return dataclasses.replace(
+        task_cfg, backend=backend, terrain=terrain, num_envs=num_envs, seed=seed,
+        assist="none", episode_s=EVAL_EPISODE_S, pose=pose, balanced_poses=pose is None,
+        standing_reset=standing, unactuated_s=0.0 if standing else TaskConfig.unactuated_s,
+        idle_s=TaskConfig.idle_s, stagger_start=False, assist_dropout=0.0, pose_curriculum=False,
+        fixed_command=None if command is None else (float(command), 0.0, 0.0),
+        student_fraction=0.0 if as_teacher else 1.0, randomize=randomize, spawn_type=spawn_type,
+        single_stage=2 if command is not None else task_cfg.single_stage)
+
+
 def evaluate(ac, task_cfg: TaskConfig, backend, terrain, episodes, seed, pose=None, command=None,
              num_envs=200, as_teacher=False, randomize=True, standing=False):
     """standing=True evaluates balance from standing resets instead of recovery (warm starts)."""
@@ -90,14 +104,8 @@ def evaluate(ac, task_cfg: TaskConfig, backend, terrain, episodes, seed, pose=No
     spawn_type = None if terrain == "mixed" else terrain
     while remaining > 0:
         n = min(num_envs, remaining)
-        cfg = dataclasses.replace(
-            task_cfg, backend=backend, terrain=terrain, num_envs=n, seed=seed + 1000 * round_,
-            assist="none", episode_s=EVAL_EPISODE_S, pose=pose, balanced_poses=pose is None,
-            # the protocol is fixed whatever the policy was trained on (e.g. standing resets)
-            standing_reset=standing, unactuated_s=0.0 if standing else TaskConfig.unactuated_s,
-            fixed_command=None if command is None else (float(command), 0.0, 0.0),
-            student_fraction=0.0 if as_teacher else 1.0, randomize=randomize, spawn_type=spawn_type,
-            single_stage=2 if command is not None else task_cfg.single_stage)
+        cfg = eval_config(task_cfg, backend, terrain, n, seed + 1000 * round_, pose, command, as_teacher,
+                          randomize, standing, spawn_type)
         task = FallRecoveryTask(cfg)
         m = EpisodeMetrics(n, task.leg_idx, task.spec.success_height, task.spec.fall_height,
                            unactuated_steps=task.unactuated_steps)

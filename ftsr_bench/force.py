@@ -27,9 +27,30 @@ class ForceGuidanceConfig:
     f_max: float = 400.0     # N (~1.47 m g for the wheeled biped)
     mu: float = 8.0          # 1/m, height coefficient
     t_max: float = 10.0      # N m / rad
-    t_tag: int = 3000        # iteration at which assistance ends
+    t_tag: int = 3000        # iteration at which assistance ends ("time" schedule)
+    # "time": s = clip(1 - it / t_tag) (the paper). "adaptive": s is a state lowered by
+    # `adapt_step` after each rollout whose smoothed fraction of actuated env-steps above h2
+    # exceeds `adapt_high`, raised by the same step below `adapt_low` (see `AdaptiveScale`).
+    schedule: str = "time"
+    adapt_step: float = 0.005
+    adapt_high: float = 0.5     # a floating policy (assist ~ m g, h ~ h2) scores ~0.7: keep withdrawing
+    adapt_low: float = 0.3
+    adapt_start: float = 1.0    # initial s (e.g. lower when continuing from an assisted policy)
+    # the statistic the band applies to: "frac_above_h2" (actuated env-steps above h2) or
+    # "episode_success" (assisted episodes of the rollout that ended above h_succ)
+    adapt_statistic: str = "frac_above_h2"
 
     def __post_init__(self):
+        if self.schedule not in ("time", "adaptive"):
+            raise ValueError(f"ForceGuidanceConfig.schedule {self.schedule!r} is not valid; valid choices: time, adaptive")
+        if self.adapt_statistic not in ("frac_above_h2", "episode_success"):
+            raise ValueError(f"ForceGuidanceConfig.adapt_statistic {self.adapt_statistic!r} is not valid; "
+                             "valid choices: frac_above_h2, episode_success")
+        if not 0 <= self.adapt_start <= 1:
+            raise ValueError(f"ForceGuidanceConfig.adapt_start = {self.adapt_start} must be in [0, 1]")
+        if not (0 < self.adapt_step <= 1 and 0 <= self.adapt_low <= self.adapt_high <= 1):
+            raise ValueError(f"ForceGuidanceConfig adapt_step {self.adapt_step} must be in (0, 1] and "
+                             f"0 <= adapt_low {self.adapt_low} <= adapt_high {self.adapt_high} <= 1")
         for name in ("f_max", "mu", "t_max"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"ForceGuidanceConfig.{name} = {getattr(self, name)} must be >= 0")
@@ -60,10 +81,40 @@ def upright_rotation_vector(quat):
     return angle[:, None] * axis
 
 
-def assist_wrench(height, h_cmd, quat, iteration, cfg: ForceGuidanceConfig):
-    """Eq. 4. height, h_cmd (N,); quat (N, 4) (w, x, y, z). Returns (force, torque), (N, 3) each."""
+class AdaptiveScale:
+    """The "adaptive" time factor: withdraw assistance only as fast as the policy keeps up.
+
+    With the paper's fixed decay every run here floated on the assist and then collapsed
+    (fraction above h2 from ~0.5 to 0) while s fell from 0.4 to 0.25: assistance was withdrawn
+    faster than the policy adapted (REFERENCE.md's prototype saw the same). This rule holds s
+    where the policy still succeeds and lowers it only after it does."""
+
+    def __init__(self, cfg: ForceGuidanceConfig, smoothing: float = 0.3):
+        self.cfg, self.smoothing = cfg, smoothing
+        self.scale, self.ema = cfg.adapt_start, None
+
+    def update(self, frac_above_h2: float) -> float:
+        x = float(frac_above_h2)
+        self.ema = x if self.ema is None else self.ema + self.smoothing * (x - self.ema)
+        if self.ema > self.cfg.adapt_high:
+            self.scale = max(0.0, self.scale - self.cfg.adapt_step)
+        elif self.ema < self.cfg.adapt_low:
+            self.scale = min(1.0, self.scale + self.cfg.adapt_step)
+        return self.scale
+
+    def state_dict(self):
+        return {"scale": self.scale, "ema": self.ema}
+
+    def load_state_dict(self, d):
+        self.scale, self.ema = float(d["scale"]), (None if d["ema"] is None else float(d["ema"]))
+
+
+def assist_wrench(height, h_cmd, quat, iteration, cfg: ForceGuidanceConfig, scale=None):
+    """Eq. 4. height, h_cmd (N,); quat (N, 4) (w, x, y, z). Returns (force, torque), (N, 3) each.
+    `scale` replaces the time factor s when given (the adaptive schedule)."""
     height = np.asarray(height, dtype=np.float64)
-    gain = height_factor(height, h_cmd, cfg.mu) * time_factor(iteration, cfg.t_tag)
+    s = time_factor(iteration, cfg.t_tag) if scale is None else float(scale)
+    gain = height_factor(height, h_cmd, cfg.mu) * s
     force = np.zeros((len(height), 3))
     force[:, 2] = gain * cfg.f_max
     torque = (gain * cfg.t_max)[:, None] * upright_rotation_vector(np.asarray(quat, dtype=np.float64))

@@ -44,7 +44,7 @@ import backends
 import robots
 
 from .config import POSES, DomainRandomization, TaskConfig
-from .force import ForceCurriculum, assist_costs, assist_wrench
+from .force import AdaptiveScale, ForceCurriculum, assist_costs, assist_wrench, time_factor
 from .rewards import RewardInputs, RewardTable, StageSchedule
 from .rotations import projected_gravity, quat_from_euler, quat_rotate_inverse, yaw_of
 from .terrain import Terrain
@@ -93,8 +93,11 @@ class FallRecoveryTask:
                                       allow_regression=cfg.allow_stage_regression,
                                       single_stage=cfg.single_stage,
                                       force_gate_stage1=cfg.force_gate_mg_stage1 * self.weight)
+        if cfg.single_stage is None:
+            self.schedule.stage = cfg.initial_stage     # continuing a staged run from its weights
         self.curriculum = ForceCurriculum(cfg.curriculum) if cfg.assist == "curriculum" else None
         self.iteration = 0
+        self.adaptive = AdaptiveScale(cfg.force) if cfg.force.schedule == "adaptive" else None
         self.sim_failures = 0
         self.max_steps = int(round(cfg.episode_s / POLICY_DT))
         self.unactuated_steps = int(round(cfg.unactuated_s / POLICY_DT))
@@ -111,6 +114,11 @@ class FallRecoveryTask:
         self.torque = np.zeros((n, 3))
         self.history = np.zeros((n, cfg.history, self.obs_dim))
         self._stats = np.zeros(4)  # sum(h > h1), sum(h > h2), sum |F|, count
+        self.pose_idx = np.zeros(n, dtype=np.int64)
+        self.assist_on = np.ones(n, dtype=bool)
+        self.in_first_episode = np.ones(n, dtype=bool)
+        self._ep_stats = np.zeros(2)           # finished assisted episodes, of those ending above h_succ
+        self.pose_success = np.full(4, 0.5)   # smoothed success per pose (episode end above h_succ)
         self.state = None
         self.reset_all()
 
@@ -138,6 +146,11 @@ class FallRecoveryTask:
     # -- resets -----------------------------------------------------------------------------
     def reset_all(self):
         self._reset(np.arange(self.num_envs))
+        self.in_first_episode[:] = True
+        if self.cfg.stagger_start:
+            # desynchronize the episodes (rsl_rl's random initial episode length): otherwise every
+            # env rises in the same rollouts, every 10 s, and the rollout statistics oscillate
+            self.t[:] = self.rng.integers(0, self.max_steps, size=self.num_envs)
         self.state = self.backend.state()
         self._refresh_derived()
         obs = self._observe(np.arange(self.num_envs))
@@ -153,7 +166,24 @@ class FallRecoveryTask:
             return [self.cfg.pose] * k
         if self.cfg.balanced_poses:
             return [POSES[i % 4] for i in ids]
+        if self.cfg.pose_curriculum:
+            return [POSES[i] for i in self.rng.choice(4, size=k, p=self.pose_weights)]
         return [POSES[i] for i in self.rng.integers(0, 4, size=k)]
+
+    @property
+    def pose_weights(self):
+        """Pose curriculum: sampling weight 1 - success + 0.2 (smoothed success per pose), so
+        the poses the policy still fails get the samples and none is dropped."""
+        w = 1.0 - self.pose_success + 0.2
+        return w / w.sum()
+
+    def _track_poses(self, ids, final_height):
+        ok = final_height > self.spec.success_height
+        p = self.pose_idx[ids]
+        for i in range(4):
+            m = p == i
+            if np.any(m):
+                self.pose_success[i] += 0.05 * (float(ok[m].mean()) - self.pose_success[i])
 
     def _reset(self, ids):
         k = len(ids)
@@ -168,6 +198,7 @@ class FallRecoveryTask:
             joints = np.tile(self.q0, (k, 1))
         else:
             poses = self._sample_poses(ids)
+            self.pose_idx[ids] = [POSES.index(p) for p in poses]
             base = np.array([POSE_EULER[p] for p in poses])
             roll, pitch = base[:, 0] + noise[:, 0], base[:, 1] + noise[:, 1]
             z = self.spec.lying_height_max + 0.05
@@ -190,6 +221,11 @@ class FallRecoveryTask:
                 "motor_strength": r.uniform(*dr.motor_strength, k)})
         self.t[ids] = 0
         self.idle[ids] = 0
+        if self.state is not None:      # a reset after the initial one
+            self.in_first_episode[ids] = False
+        # assist dropout: a fraction of the training episodes get no assistance at all, so the
+        # unassisted rise is practised (and rewarded) all along, not only once s reaches 0
+        self.assist_on[ids] = self.rng.random(k) >= c.assist_dropout if c.assist_dropout > 0 else True
         self.action[ids] = self.last_action[ids] = self.last_last_action[ids] = 0.0
         self.last_qvel[ids] = 0.0
         self.force[ids] = self.torque[ids] = 0.0
@@ -252,8 +288,9 @@ class FallRecoveryTask:
             f, t = self.curriculum.wrench(self.proj_g[:, 2])
         else:
             h_cmd = self.schedule.heights[-1] if c.force_target == "final" else self.schedule.h_cmd
-            f, t = assist_wrench(self.height, np.full(n, h_cmd), self.state.base_quat, self.iteration, c.force)
-        off = self.t < self.unactuated_steps
+            f, t = assist_wrench(self.height, np.full(n, h_cmd), self.state.base_quat, self.iteration, c.force,
+                                 scale=self.force_scale)
+        off = (self.t < self.unactuated_steps) | ~self.assist_on
         f[off] = 0.0
         t[off] = 0.0
         return f, t
@@ -331,6 +368,10 @@ class FallRecoveryTask:
             info["final_obs"]["history"] = final_hist.reshape(len(done_ids), -1)
             info["final_ids"] = done_ids
             info["final_height"] = self.height[done_ids].copy()
+            if not c.standing_reset:
+                self._track_poses(done_ids, info["final_height"])
+                helped = self.assist_on[done_ids]   # episodes that had assistance
+                self._ep_stats += (helped.sum(), (helped & (info["final_height"] > sp.success_height)).sum())
             if self.curriculum is not None:
                 self.curriculum.on_reset(self.height[done_ids])
             self._reset(done_ids)
@@ -363,21 +404,42 @@ class FallRecoveryTask:
         self._refresh_derived()
 
     # -- training hooks -----------------------------------------------------------------------
+    @property
+    def force_scale(self) -> float:
+        """The time factor s of Eq. 4 in force (0 when the assist is not force guidance)."""
+        if self.cfg.assist != "guidance":
+            return 0.0
+        if self.adaptive is not None:
+            return self.adaptive.scale
+        return time_factor(self.iteration, self.cfg.force.t_tag)
+
     def end_rollout(self, iteration: int | None = None) -> dict:
         """Called by the learner after each rollout: stage decision and rollout statistics."""
+        c = self.cfg
         s1, s2, fsum, cnt = self._stats
         cnt = max(cnt, 1)
         stats = {"frac_above_h1": s1 / cnt, "frac_above_h2": s2 / cnt, "mean_force": fsum / cnt}
         if self._stats[3] > 0:   # a rollout entirely inside the unactuated window says nothing
             self.schedule.update(stats["frac_above_h1"], stats["frac_above_h2"], stats["mean_force"])
+            # the first episodes (all started lying at once, cut short by stagger_start) say
+            # nothing about the policy: hold s until every env has begun a fresh episode
+            if self.adaptive is not None and not self.in_first_episode.any():
+                if c.force.adapt_statistic == "frac_above_h2":
+                    self.adaptive.update(stats["frac_above_h2"])
+                elif self._ep_stats[0] > 0:     # fraction of assisted episodes that ended standing
+                    self.adaptive.update(self._ep_stats[1] / self._ep_stats[0])
+        if self._ep_stats[0] > 0:
+            stats["assisted_episode_success"] = float(self._ep_stats[1] / self._ep_stats[0])
+        self._ep_stats[:] = 0.0
         stats["stage"] = self.stage
+        stats.update({f"pose_success/{p}": float(v) for p, v in zip(POSES, self.pose_success)})
         self._stats[:] = 0.0
         if iteration is not None:
             self.iteration = iteration
         return stats
 
     _BUFFERS = ("t", "idle", "action", "last_action", "last_last_action", "last_qvel", "commands",
-                "force", "torque", "history", "_stats")
+                "force", "torque", "history", "_stats", "pose_idx", "pose_success", "assist_on", "_ep_stats", "in_first_episode")
 
     def full_state(self) -> dict:
         """The whole simulation + task state (for exact resume), numpy arrays as torch tensors."""
@@ -410,6 +472,8 @@ class FallRecoveryTask:
         d = {"schedule": self.schedule.state_dict(), "iteration": self.iteration}
         if self.curriculum is not None:
             d["curriculum"] = self.curriculum.state_dict()
+        if self.adaptive is not None:
+            d["adaptive"] = self.adaptive.state_dict()
         return d
 
     def load_state_dict(self, d):
@@ -417,4 +481,6 @@ class FallRecoveryTask:
         self.iteration = int(d["iteration"])
         if self.curriculum is not None and "curriculum" in d:
             self.curriculum.load_state_dict(d["curriculum"])
+        if self.adaptive is not None and "adaptive" in d:
+            self.adaptive.load_state_dict(d["adaptive"])
 

@@ -22,22 +22,34 @@ def build(method, task_cfg: TaskConfig, ppo_cfg: PPOConfig, seed: int):
 
 
 def configs_for(method, robot, backend, terrain, num_envs, iterations, seed, network="cpu",
-                device="cpu", t_tag=None, f_max_mg=1.47):
+                device="cpu", t_tag=None, f_max_mg=1.47, force_schedule="time", episode_s=None,
+                force_scale_start=1.0, initial_stage=0, update_precision="float32",
+                adapt_band=(0.3, 0.5), pose_curriculum=False, assist_dropout=0.0,
+                adapt_statistic="frac_above_h2"):
     import robots
     spec = robots.get(robot)
     t_tag = t_tag or max(1, int(round(iterations * 3 / 8)))
     # F_max ~1.47 m g (400 N on the 27.7 kg wheeled biped), mu = 8 / m
     mass = spec.total_mass or 35.0
-    force = ForceGuidanceConfig(f_max=round(f_max_mg * mass * 9.81, 1), mu=8.0, t_max=10.0, t_tag=t_tag)
+    force = ForceGuidanceConfig(f_max=round(f_max_mg * mass * 9.81, 1), mu=8.0, t_max=10.0, t_tag=t_tag,
+                                schedule=force_schedule, adapt_start=force_scale_start,
+                                adapt_low=adapt_band[0], adapt_high=adapt_band[1],
+                                adapt_statistic=adapt_statistic)
     from .force import ForceCurriculumConfig
     curriculum = ForceCurriculumConfig(f_start=round(0.6 * mass * 9.81, 1), success_height=spec.success_height)
     task_kw = dict(robot=robot, backend=backend, terrain=terrain, num_envs=num_envs, seed=seed,
-                   force=force, curriculum=curriculum)
+                   force=force, curriculum=curriculum, stagger_start=True,
+                   initial_stage=initial_stage, pose_curriculum=pose_curriculum,
+                   assist_dropout=assist_dropout)
+    if episode_s is not None:   # shorter episodes: more resets, i.e. more get-up attempts per step
+        # (the lying-idle limit stays 10 s: a 3 s limit ended slow rises as failures)
+        task_kw.update(episode_s=float(episode_s))
     task_kw.update(method.task)
     # exploration noise std 0.5 (x action scale 0.6 rad on the leg pitch joints): with 1.0 the
     # PD-driven joint accelerations made Table II's dof_acc term the largest of all
     # the CPU preset also shares one critic trunk between the reward and cost values
-    ppo_kw = dict(network=network, device=device, init_std=0.5, shared_critic=network == "cpu")
+    ppo_kw = dict(network=network, device=device, init_std=0.5, shared_critic=network == "cpu",
+                  update_precision=update_precision)
     ppo_kw.update(method.learner)
     return TaskConfig(**task_kw), PPOConfig(**ppo_kw)
 

@@ -34,9 +34,10 @@ def _overlay(img, lines):
 
 
 def episode_frames(checkpoint, backend, pose, robot="wheeled_biped", terrain="flat", seconds=5.0, seed=0,
-                   width=480, height=360, label=None):
+                   width=480, height=360, label=None, assist_scale=None):
     """Frames (RGB) of one evaluation episode (no assist) of the checkpoint's student policy,
-    or of the passive robot when checkpoint is None."""
+    or of the passive robot when checkpoint is None. assist_scale: replay with Eq. 4's force
+    guidance at this fixed s instead (to look at what a policy does while assisted)."""
     ac, method = None, "passive (zero action)"
     if checkpoint is not None:
         from .evaluate import policy_from_checkpoint
@@ -45,7 +46,10 @@ def episode_frames(checkpoint, backend, pose, robot="wheeled_biped", terrain="fl
         robot = task_cfg.robot
         cfg = dataclasses.replace(task_cfg, backend=backend, terrain=terrain, num_envs=1, seed=seed,
                                   assist="none", pose=pose, student_fraction=1.0, episode_s=max(seconds, 1.0) + 1,
-                                  spawn_type=None if terrain == "mixed" else terrain)
+                                  spawn_type=None if terrain == "mixed" else terrain, stagger_start=False)
+        if assist_scale is not None:
+            cfg = dataclasses.replace(cfg, assist="guidance", force=dataclasses.replace(
+                cfg.force, schedule="adaptive", adapt_start=float(assist_scale)))
     else:
         cfg = TaskConfig(robot=robot, backend=backend, terrain=terrain, num_envs=1, seed=seed, assist="none",
                          pose=pose, episode_s=max(seconds, 1.0) + 1)

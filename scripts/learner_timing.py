@@ -1,27 +1,36 @@
-"""Per-iteration collection vs update time for the CPU and paper network presets."""
+"""Per-iteration collection vs update time for the CPU and paper network presets (and the CPU
+preset with a bfloat16 update): python scripts/learner_timing.py [--quick]"""
 import json
 import os
 import sys
-import time
 
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import baselines
 from ftsr_bench.train import build, configs_for
 
+quick = "--quick" in sys.argv
+cases = [(n, net, prec, "flat") for n in (256, 512, 1024) for net, prec in
+         (("cpu", "float32"), ("cpu", "bfloat16"), ("paper", "float32"))]
+cases += [(512, "cpu", "float32", "mixed"), (512, "cpu", "bfloat16", "mixed")]
+if quick:
+    cases = [c for c in cases if c[0] == 512]
 out = {}
-for n in (256, 512, 1024):
-    for net in ("cpu", "paper"):
-        m = baselines.get("ftsr")
-        t, p = configs_for(m, "wheeled_biped", "mujoco", "flat", n, 100, 0, network=net)
-        env, learner = build(m, t, p, 0)
-        learner.iterate()   # warm-up
-        cs, us = [], []
-        for _ in range(2):
-            s = learner.iterate()
-            cs.append(s["time/collection"])
-            us.append(s["time/update"])
-        c, u = min(cs), min(us)
-        out[f"{n}_{net}"] = {"collection_s": c, "update_s": u, "update_share": u / (c + u)}
-        print(n, net, f"collection {c:.2f} s, update {u:.2f} s, update share {u / (c + u):.0%}", flush=True)
-        env.close()
+for n, net, prec, terrain in cases:
+    m = baselines.get("ftsr")
+    t, p = configs_for(m, "wheeled_biped", "mujoco", terrain, n, 100, 0, network=net)
+    import dataclasses
+    p = dataclasses.replace(p, update_precision=prec)
+    env, learner = build(m, t, p, 0)
+    for _ in range(2):
+        learner.iterate()   # warm-up (the robots fall and settle)
+    cs, us = [], []
+    for _ in range(3):
+        s = learner.iterate()
+        cs.append(s["time/collection"])
+        us.append(s["time/update"])
+    c, u = min(cs), min(us)
+    key = f"{n}_{net}_{prec}_{terrain}"
+    out[key] = {"collection_s": c, "update_s": u, "update_share": u / (c + u)}
+    print(key, f"collection {c:.2f} s, update {u:.2f} s, update share {u / (c + u):.0%}", flush=True)
+    env.close()
 print(json.dumps(out, indent=1))

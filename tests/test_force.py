@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from ftsr_bench.force import (ForceCurriculum, ForceCurriculumConfig, ForceGuidanceConfig,
+from ftsr_bench.force import (AdaptiveScale, ForceCurriculum, ForceCurriculumConfig, ForceGuidanceConfig,
                               assist_costs, assist_wrench, upright_rotation_vector)
 from ftsr_bench.rotations import quat_from_euler
 
@@ -81,3 +81,37 @@ def test_host_curriculum_law():
 def test_config_validation():
     with pytest.raises(ValueError, match="t_tag"):
         ForceGuidanceConfig(t_tag=0)
+    with pytest.raises(ValueError, match="schedule 'linear' is not valid; valid choices: time, adaptive"):
+        ForceGuidanceConfig(schedule="linear")
+    with pytest.raises(ValueError, match="adapt_low"):
+        ForceGuidanceConfig(adapt_low=0.9, adapt_high=0.5)
+
+
+def test_adaptive_scale_follows_success():
+    cfg = ForceGuidanceConfig(schedule="adaptive", adapt_step=0.1, adapt_high=0.75, adapt_low=0.5)
+    a = AdaptiveScale(cfg, smoothing=1.0)      # no smoothing: each rollout decides
+    assert a.update(0.9) == pytest.approx(0.9)          # succeeding: withdraw one step
+    assert a.update(0.8) == pytest.approx(0.8)
+    assert a.update(0.6) == pytest.approx(0.8)          # in the dead band: hold
+    assert a.update(0.2) == pytest.approx(0.9)          # failing: give one step back
+    for _ in range(20):
+        a.update(1.0)
+    assert a.scale == 0.0                               # floors at 0 (assistance over)
+    b = AdaptiveScale(cfg, smoothing=1.0)
+    b.load_state_dict(a.state_dict())
+    assert (b.scale, b.ema) == (a.scale, a.ema)
+    # the scale replaces the time factor in Eq. 4
+    f, _ = assist_wrench(np.array([0.1]), np.array([0.4]), UP, 0, CFG, scale=0.25)
+    assert np.isclose(f[0, 2], 400 * (1 - np.exp(-8.0 * 0.3)) * 0.25)
+
+
+def test_adaptive_smoothing():
+    cfg = ForceGuidanceConfig(schedule="adaptive", adapt_step=0.1, adapt_high=0.75, adapt_low=0.5)
+    a = AdaptiveScale(cfg, smoothing=0.3)
+    a.update(0.0)                   # ema 0 -> raise, capped at 1
+    assert a.scale == 1.0
+    a.update(1.0)                   # ema 0.3: still below adapt_low -> hold at the cap
+    assert a.scale == 1.0 and a.ema == pytest.approx(0.3)
+    for _ in range(3):
+        a.update(1.0)               # ema 0.51, 0.657, 0.76 -> one step down on the third
+    assert a.scale == pytest.approx(0.9)

@@ -152,6 +152,28 @@ def test_std_cannot_go_negative_or_underflow():
     assert torch.all(a.policy.std() >= a.cfg.min_std - 1e-7)
 
 
+def test_bfloat16_update_matches_float32():
+    """The bf16 update (autocast matmuls) takes nearly the same step as float32 on one batch."""
+    env, a = _small_learner(epochs=1, minibatches=1)
+    b = a.collect()
+    a.compute_advantages(b)
+    start = {k: v.clone() for k, v in a.policy.state_dict().items()}
+    steps = {}
+    for prec in ("float32", "bfloat16"):
+        a.policy.load_state_dict(start)
+        a.optimizer = torch.optim.Adam(a.rl_params, lr=1e-3)
+        a.cfg = dataclasses.replace(a.cfg, update_precision=prec, adaptive_lr=False)
+        stats = a.update(b)
+        steps[prec] = (torch.cat([(a.policy.state_dict()[k] - start[k]).flatten().float()
+                                  for k in start if k.startswith("actor.")]), stats["loss/value"])
+    d32, d16 = steps["float32"][0], steps["bfloat16"][0]
+    cos = torch.nn.functional.cosine_similarity(d32, d16, dim=0)
+    assert d32.abs().max() > 0 and cos > 0.9, float(cos)
+    assert steps["bfloat16"][1] == pytest.approx(steps["float32"][1], rel=0.05)
+    with pytest.raises(ValueError, match="update_precision"):
+        PPOConfig(update_precision="float16")
+
+
 def test_every_method_builds():
     for name in baselines.METHODS:
         env, learner = _small_learner(name, num_envs=4)

@@ -47,3 +47,19 @@ def test_summary_over_successes():
            "e_smth": np.zeros(4), "e_engy": np.ones(4)}
     s = summarize(per)
     assert s["success_rate"] == 75.0 and s["episodes"] == 4 and np.isclose(s["e_feet"], 2.0)
+
+
+def test_eval_protocol_ignores_training_only_options():
+    """A checkpoint trained with staggered 6 s episodes, assist dropout and a pose curriculum is
+    still evaluated on the fixed protocol: every env starts its one 10 s episode at t = 0."""
+    from ftsr_bench.config import TaskConfig
+    from ftsr_bench.evaluate import EVAL_EPISODE_S, eval_config
+    from ftsr_bench.task import FallRecoveryTask
+    train_cfg = TaskConfig(num_envs=512, episode_s=6.0, stagger_start=True, assist_dropout=0.3,
+                           pose_curriculum=True, idle_s=2.0)
+    cfg = eval_config(train_cfg, "mujoco", "flat", 8, 5)
+    assert (cfg.episode_s, cfg.stagger_start, cfg.assist_dropout, cfg.pose_curriculum, cfg.assist) == \
+        (EVAL_EPISODE_S, False, 0.0, False, "none")
+    assert cfg.idle_s == TaskConfig.idle_s and cfg.balanced_poses
+    t = FallRecoveryTask(cfg)
+    assert np.all(t.t == 0)

@@ -4,15 +4,17 @@ import pytest
 
 
 @pytest.mark.slow
-def test_ppo_default_config_solves_inverted_pendulum():
+@pytest.mark.parametrize("precision", ["float32", "bfloat16"])
+def test_ppo_default_config_solves_inverted_pendulum(precision):
     """Budget: 200k env steps (16 envs x 24 steps x 521 iterations); InvertedPendulum-v5
-    returns are capped at 1000. Measured: see README ("PPO core on Gymnasium")."""
+    returns are capped at 1000. Measured: see README ("PPO core on Gymnasium"). The bf16
+    update must learn as well as float32."""
     gym = pytest.importorskip("gymnasium")
     from gymnasium.vector import AutoresetMode
     from ftsr_bench.learn import PPO, PPOConfig
     envs = gym.make_vec("InvertedPendulum-v5", num_envs=16, vectorization_mode="sync",
                         vector_kwargs={"autoreset_mode": AutoresetMode.SAME_STEP})
-    ppo = PPO(envs, PPOConfig(teacher_student=False), seed=0)
+    ppo = PPO(envs, PPOConfig(teacher_student=False, update_precision=precision), seed=0)
     ppo.learn(200_000)
     assert np.mean(ppo.episode_returns[-50:]) >= 900
 

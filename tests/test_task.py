@@ -5,6 +5,7 @@ import pytest
 
 import ftsr_bench
 from ftsr_bench.config import TaskConfig
+from ftsr_bench.force import ForceGuidanceConfig
 from ftsr_bench.task import FallRecoveryTask
 
 
@@ -72,6 +73,20 @@ def test_time_out_is_truncation():
     assert np.all(t.t == 0)     # reset inside the step
 
 
+def test_stagger_start_desynchronizes_first_episodes():
+    cfg = TaskConfig(num_envs=32, randomize=False, episode_s=1.0, assist="none")
+    assert np.all(FallRecoveryTask(cfg).t == 0)                   # evaluation: all start together
+    t = FallRecoveryTask(dataclasses.replace(cfg, stagger_start=True))
+    start = t.t.copy()
+    assert start.min() >= 0 and start.max() < 50 and len(np.unique(start)) > 10
+    ends = np.zeros(32, dtype=np.int64)
+    for k in range(50):
+        _, _, _, trunc, _ = t.step(np.zeros((32, 8)))
+        ends[trunc & (ends == 0)] = k + 1
+    assert np.array_equal(ends, 50 - start)                      # each first episode is cut short
+    assert np.array_equal(t.t, start)                            # then full-length episodes, still apart
+
+
 def test_scripted_assist_lifts_robot():
     """Zero actions: with s = 1 the assist alone lifts the supine robot >= 0.15 m above where
     it rests with s = 0; with s = 0 it stays down."""
@@ -105,3 +120,57 @@ def test_bad_config():
         TaskConfig(terrain="ice")
     with pytest.raises(ValueError, match="1..65536"):
         dataclasses.replace(TaskConfig(), num_envs=0)
+    with pytest.raises(ValueError, match="initial_stage 3 is not valid; valid choices: 0, 1, 2"):
+        TaskConfig(initial_stage=3)
+
+
+def test_initial_stage_and_adaptive_scale_in_the_task():
+    t = FallRecoveryTask(TaskConfig(num_envs=4, randomize=False, pose="back", initial_stage=1, episode_s=1.0,
+                                    force=ForceGuidanceConfig(schedule="adaptive", adapt_start=0.5)))
+    assert t.stage == 1 and t.force_scale == 0.5
+    for _ in range(40):
+        t.step(np.zeros((4, 8)))
+    t.end_rollout(1)
+    assert t.force_scale == 0.5                          # first episodes: s is held
+    for _ in range(20):                                  # lying: the rollouts fail ...
+        t.step(np.zeros((4, 8)))
+    t.end_rollout(2)
+    assert t.force_scale == pytest.approx(0.505)         # ... so s is given back one step
+    assert t.stage == 1                                  # and the stage never regresses by default
+    assert FallRecoveryTask(TaskConfig(num_envs=2, single_stage=2, initial_stage=1)).stage == 2
+
+
+def test_pose_curriculum_samples_failed_poses_more():
+    t = FallRecoveryTask(TaskConfig(num_envs=8, randomize=False, pose_curriculum=True, assist="none"))
+    t.pose_success[:] = (1.0, 0.0, 0.5, 0.5)            # front mastered, back always failing
+    w = np.array([0.2, 1.2, 0.7, 0.7])
+    assert np.allclose(t.pose_weights, w / w.sum())
+    counts = np.bincount([("front", "back", "left", "right").index(p) for p in t._sample_poses(np.arange(8000))],
+                         minlength=4)
+    assert np.allclose(counts / 8000, w / w.sum(), atol=0.02)
+    # episode outcomes move each pose's smoothed success by 5 % of the gap
+    t.pose_idx[:] = (0, 0, 1, 1, 2, 2, 3, 3)
+    t._track_poses(np.arange(8), np.array([0.1, 0.1, 0.7, 0.7, 0.7, 0.1, 0.7, 0.7]))
+    assert np.allclose(t.pose_success, (0.95, 0.05, 0.5, 0.525))
+    # without the flag the poses stay uniform
+    u = FallRecoveryTask(TaskConfig(num_envs=2, randomize=False, assist="none"))
+    u.pose_success[:] = (1.0, 0.0, 0.5, 0.5)
+    c = np.bincount([("front", "back", "left", "right").index(p) for p in u._sample_poses(np.arange(8000))])
+    assert np.allclose(c / 8000, 0.25, atol=0.02)
+
+
+def test_assist_dropout_switches_whole_episodes_off():
+    cfg = TaskConfig(num_envs=64, randomize=False, pose="back", unactuated_s=0.0, assist_dropout=0.5)
+    t = FallRecoveryTask(cfg)
+    on = t.assist_on.copy()
+    assert 16 < on.sum() < 48                                   # about half the episodes assisted
+    t.step(np.zeros((64, 8)))
+    _, _, _, _, info = t.step(np.zeros((64, 8)))
+    fz = info["force"][:, 2]
+    assert np.all(fz[~on] == 0.0) and np.all(fz[on] > 0.0)     # lying robots: k ~ 1 where assisted
+    assert np.all(info["costs"][~on] == 0.0)
+    none = FallRecoveryTask(dataclasses.replace(cfg, assist_dropout=1.0))
+    _, _, _, _, info = none.step(np.zeros((64, 8)))
+    assert np.all(info["force"] == 0.0)
+    with pytest.raises(ValueError, match="assist_dropout"):
+        TaskConfig(assist_dropout=1.5)

@@ -47,6 +47,10 @@ class PPOConfig:
     group_weights: tuple[float, ...] = ()
     device: str = "cpu"
     torch_threads: int = 0              # 0: all cores
+    # matmuls of the update's forward/backward passes in bfloat16 (torch.autocast; weights,
+    # optimizer, losses and the log-probability ratio stay float32). The update is FLOP-bound
+    # on a CPU; with AVX512-BF16 a bf16 matmul is ~2.7x faster here. Collection stays float32.
+    update_precision: str = "float32"   # float32 | bfloat16
 
     def __post_init__(self):
         def check(cond, name, value, valid):
@@ -62,4 +66,6 @@ class PPOConfig:
         check(self.init_std > 0 and self.min_std > 0, "init_std/min_std", (self.init_std, self.min_std), "> 0")
         check(len(self.group_weights) == len(self.reward_groups), "group_weights", self.group_weights,
               "one weight per reward group")
+        check(self.update_precision in ("float32", "bfloat16"), "update_precision", self.update_precision,
+              "float32, bfloat16")
         check(self.device.split(":")[0] in ("cpu", "cuda"), "device", self.device, "cpu, cuda")

@@ -51,7 +51,7 @@ class TaskPPO(PPO):
         self._ep_heights.extend(info["final_height"].tolist())
 
     def iterate(self):
-        self.task.iteration = self.iteration    # force schedule s = clip(1 - it / t_tag)
+        self.task.iteration = self.iteration    # the time schedule s = clip(1 - it / t_tag)
         stats = super().iterate()
         rollout = self.task.end_rollout(self.iteration)
         n = max(self._n_steps, 1)
@@ -60,8 +60,9 @@ class TaskPPO(PPO):
                       "height/mean": self._height_sum / n, "success_proxy": self._succ_sum / n,
                       "force/mean_N": rollout["mean_force"], "stage": rollout["stage"],
                       "frac_above_h1": rollout["frac_above_h1"], "frac_above_h2": rollout["frac_above_h2"],
-                      "force/scale": float(np.clip(1 - self.iteration / self.task.cfg.force.t_tag, 0, 1))
-                      if self.task.cfg.assist == "guidance" else 0.0})
+                      "force/scale": self.task.force_scale})
+        stats.update({k: v for k, v in rollout.items()
+                      if k.startswith("pose_success/") or k == "assisted_episode_success"})
         if self.task.curriculum is not None:
             stats["force/curriculum_N"] = self.task.curriculum.force
             stats["force/rescale"] = self.task.curriculum.rescale

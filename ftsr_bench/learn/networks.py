@@ -83,7 +83,20 @@ class ActorCritic(nn.Module):
             m.update(obs[k])
 
     def _n(self, obs, k):
+        if "_prepared" in obs:
+            return obs[k]
         return self.norm[k](obs[k])
+
+    @torch.no_grad()
+    def prepare(self, obs: dict) -> dict:
+        """The parts of the inputs that are constant during a PPO update, computed once:
+        normalized groups (the normalizers only change during collection) and the student
+        latent (E_s is detached from the RL loss and trained after the PPO epochs)."""
+        out = {k: (v if k in ("is_student", "history") else self.norm[k](v)) for k, v in obs.items()}
+        if self.ts:
+            out["z_student"] = self.student_encoder(self._history(obs))
+        out["_prepared"] = torch.ones(len(obs["policy"]), dtype=torch.bool)
+        return out
 
     def _history(self, obs):
         h = obs["history"]
@@ -95,7 +108,7 @@ class ActorCritic(nn.Module):
     def latents(self, obs):
         """(z routed by group, z_teacher, z_student)."""
         z_t = self.teacher_encoder(self._n(obs, "teacher"))
-        z_s = self.student_encoder(self._history(obs))
+        z_s = obs["z_student"] if "z_student" in obs else self.student_encoder(self._history(obs))
         student = obs["is_student"].unsqueeze(-1)
         # students act on their own latent, detached from the RL loss (E_s learns by MSE only)
         z = torch.where(student, z_s.detach(), z_t)

@@ -14,6 +14,7 @@ One iteration (math in one place):
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from dataclasses import asdict
@@ -23,6 +24,14 @@ import torch
 
 from .config import NETWORK_PRESETS, PPOConfig
 from .networks import ActorCritic
+
+
+HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
+
+
+def gaussian_logp(x, mean, std):
+    """Log-density of a diagonal Gaussian, summed over the last axis."""
+    return (-0.5 * ((x - mean) / std) ** 2 - torch.log(std) - HALF_LOG_2PI).sum(-1)
 
 
 def gae(rewards, values, next_values, dones, gamma, lam):
@@ -138,7 +147,7 @@ class PPO:
             self.policy.update_normalizers(obs)
             mean, std, values = self.policy(obs)
             a = mean + std * torch.randn_like(mean)
-            logp = torch.distributions.Normal(mean, std).log_prob(a).sum(-1)
+            logp = gaussian_logp(a, mean, std)
             nobs, reward, term, trunc, info = self.env.step(self._env_action(a))
             r = self._rewards(reward, info)
             c = self._costs(info)
@@ -213,17 +222,20 @@ class PPO:
         old_mean, old_std = flat(b["mean"]), flat(b["std"])
         old_values, returns, adv = flat(b["values"]), flat(b["returns"]), flat(b["advantages"])
         mb = M // cfg.minibatches
+        prepared = self.policy.prepare(obs)
         stats = {"loss/surrogate": 0.0, "loss/value": 0.0, "loss/entropy": 0.0, "kl": 0.0}
         n_up = 0
         for _ in range(cfg.epochs):
             perm = torch.randperm(M, device=self.device)
             for i in range(cfg.minibatches):
                 idx = perm[i * mb:(i + 1) * mb]
-                o = {k: v[idx] for k, v in obs.items()}     # env-group flag travels with its row
-                mean, std, values = self.policy(o)
-                dist = torch.distributions.Normal(mean, std)
-                logp = dist.log_prob(actions[idx]).sum(-1)
-                entropy = dist.entropy().sum(-1).mean()
+                o = {k: v[idx] for k, v in prepared.items()}   # env-group flag travels with its row
+                with self._autocast():
+                    mean, std, values = self.policy(o)
+                mean, values = mean.float(), values.float()
+                # diagonal Gaussian log-density and entropy, written out (no Distribution objects)
+                logp = gaussian_logp(actions[idx], mean, std)
+                entropy = (0.5 + HALF_LOG_2PI + torch.log(std)).sum(-1).mean()
                 with torch.no_grad():   # closed-form KL(old || new) of diagonal Gaussians
                     om, os_ = old_mean[idx], old_std[idx]
                     kl = (torch.log(std / os_) + (os_ ** 2 + (om - mean) ** 2) / (2 * std ** 2) - 0.5).sum(-1).mean()
@@ -257,6 +269,11 @@ class PPO:
         stats["policy_std"] = float(self.policy.std().mean().detach())
         return stats
 
+    def _autocast(self):
+        if self.cfg.update_precision == "bfloat16":
+            return torch.autocast(self.device.type, dtype=torch.bfloat16)
+        return contextlib.nullcontext()
+
     def update_student(self, obs):
         """Algorithm 1's last step: E_s regresses the detached teacher latent, all samples."""
         if self.student_optimizer is None:
@@ -271,8 +288,9 @@ class PPO:
             perm = torch.randperm(M, device=self.device)
             for i in range(cfg.minibatches):
                 idx = perm[i * mb:(i + 1) * mb]
-                z_s = self.policy.student_encoder(history[idx])
-                loss = ((z_s - z_target[idx]) ** 2).mean()
+                with self._autocast():
+                    z_s = self.policy.student_encoder(history[idx])
+                loss = ((z_s.float() - z_target[idx]) ** 2).mean()
                 self.student_optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 self.student_optimizer.step()
