@@ -33,6 +33,14 @@ Student input: the last H = 5 `o_t`, oldest first, zeroed at reset, one frame pe
 
 Actions (J): legs q* = q0 + scale * a (or q + beta * scale * a with relative actions), wheels
 v* = scale * a (|a| = 1 ~ 10 rad/s ~ 0.9 m/s); clipped to +-action_clip.
+
+Training-only options (`TaskConfig`; the evaluation protocol switches them all off):
+| option           | effect                                                                   |
+|------------------|--------------------------------------------------------------------------|
+| stagger_start    | first episodes start at a random step (desynchronized resets)            |
+| assist_dropout   | fraction of episodes with no assistance at all                           |
+| pose_curriculum  | poses sampled with weight 1 - smoothed success + 0.2                     |
+| initial_stage    | stage the reward schedule starts in (continuing a staged run)            |
 """
 from __future__ import annotations
 
