@@ -179,9 +179,10 @@ def main(argv=None):
 def _band(text):
     try:
         lo, hi = (float(v) for v in text.split(","))
+        ok = 0 <= lo <= hi <= 1
     except ValueError:
-        raise argparse.ArgumentTypeError(f"invalid adapt-band {text!r}; valid: LOW,HIGH with 0 <= LOW <= HIGH <= 1") from None
-    if not 0 <= lo <= hi <= 1:
+        ok = False
+    if not ok:
         raise argparse.ArgumentTypeError(f"invalid adapt-band {text!r}; valid: LOW,HIGH with 0 <= LOW <= HIGH <= 1")
     return lo, hi
 

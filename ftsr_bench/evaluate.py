@@ -95,10 +95,18 @@ def eval_config(task_cfg: TaskConfig, backend, terrain, num_envs, seed, pose=Non
         single_stage=2 if command is not None else task_cfg.single_stage)
 
 
+def with_fixed_assist(cfg: TaskConfig, scale: float) -> TaskConfig:
+    """The same task with Eq. 4's force guidance at a fixed s (diagnostics: what a policy does
+    while assisted); combine with `eval_config` so no training-only option (e.g. dropout) leaks in."""
+    return dataclasses.replace(cfg, assist="guidance", force=dataclasses.replace(
+        cfg.force, schedule="adaptive", adapt_start=float(scale)))
+
+
 def evaluate(ac, task_cfg: TaskConfig, backend, terrain, episodes, seed, pose=None, command=None,
-             num_envs=200, as_teacher=False, randomize=True, standing=False):
-    """standing=True evaluates balance from standing resets instead of recovery (warm starts)."""
-    """Runs `episodes` episodes of 10 s; returns the summary dict (public JSON keys)."""
+             num_envs=200, as_teacher=False, randomize=True, standing=False, assist_scale=None):
+    """Runs `episodes` episodes of 10 s; returns the summary dict (public JSON keys).
+    standing=True evaluates balance from standing resets instead of recovery (warm starts);
+    assist_scale (diagnostics only) replays with force guidance at that fixed s."""
     per_env_all = []
     remaining, round_ = episodes, 0
     spawn_type = None if terrain == "mixed" else terrain
@@ -106,6 +114,8 @@ def evaluate(ac, task_cfg: TaskConfig, backend, terrain, episodes, seed, pose=No
         n = min(num_envs, remaining)
         cfg = eval_config(task_cfg, backend, terrain, n, seed + 1000 * round_, pose, command, as_teacher,
                           randomize, standing, spawn_type)
+        if assist_scale is not None:
+            cfg = with_fixed_assist(cfg, assist_scale)
         task = FallRecoveryTask(cfg)
         m = EpisodeMetrics(n, task.leg_idx, task.spec.success_height, task.spec.fall_height,
                            unactuated_steps=task.unactuated_steps)

@@ -29,8 +29,8 @@ class ForceGuidanceConfig:
     t_max: float = 10.0      # N m / rad
     t_tag: int = 3000        # iteration at which assistance ends ("time" schedule)
     # "time": s = clip(1 - it / t_tag) (the paper). "adaptive": s is a state lowered by
-    # `adapt_step` after each rollout whose smoothed fraction of actuated env-steps above h2
-    # exceeds `adapt_high`, raised by the same step below `adapt_low` (see `AdaptiveScale`).
+    # `adapt_step` after each rollout whose smoothed `adapt_statistic` exceeds `adapt_high`,
+    # raised by the same step below `adapt_low` (see `AdaptiveScale`).
     schedule: str = "time"
     adapt_step: float = 0.005
     adapt_high: float = 0.5     # a floating policy (assist ~ m g, h ~ h2) scores ~0.7: keep withdrawing
@@ -93,8 +93,9 @@ class AdaptiveScale:
         self.cfg, self.smoothing = cfg, smoothing
         self.scale, self.ema = cfg.adapt_start, None
 
-    def update(self, frac_above_h2: float) -> float:
-        x = float(frac_above_h2)
+    def update(self, statistic: float) -> float:
+        """statistic: this rollout's value of `cfg.adapt_statistic` (a fraction in [0, 1])."""
+        x = float(statistic)
         self.ema = x if self.ema is None else self.ema + self.smoothing * (x - self.ema)
         if self.ema > self.cfg.adapt_high:
             self.scale = max(0.0, self.scale - self.cfg.adapt_step)

@@ -186,12 +186,14 @@ class FallRecoveryTask:
         return w / w.sum()
 
     def _track_poses(self, ids, final_height):
+        """Update the smoothed success per pose; returns which finished episodes succeeded."""
         ok = final_height > self.spec.success_height
         p = self.pose_idx[ids]
         for i in range(4):
             m = p == i
             if np.any(m):
                 self.pose_success[i] += 0.05 * (float(ok[m].mean()) - self.pose_success[i])
+        return ok
 
     def _reset(self, ids):
         k = len(ids)
@@ -229,8 +231,7 @@ class FallRecoveryTask:
                 "motor_strength": r.uniform(*dr.motor_strength, k)})
         self.t[ids] = 0
         self.idle[ids] = 0
-        if self.state is not None:      # a reset after the initial one
-            self.in_first_episode[ids] = False
+        self.in_first_episode[ids] = False    # reset_all sets it again for the initial episodes
         # assist dropout: a fraction of the training episodes get no assistance at all, so the
         # unassisted rise is practised (and rewarded) all along, not only once s reaches 0
         self.assist_on[ids] = self.rng.random(k) >= c.assist_dropout if c.assist_dropout > 0 else True
@@ -377,9 +378,9 @@ class FallRecoveryTask:
             info["final_ids"] = done_ids
             info["final_height"] = self.height[done_ids].copy()
             if not c.standing_reset:
-                self._track_poses(done_ids, info["final_height"])
+                ok = self._track_poses(done_ids, info["final_height"])
                 helped = self.assist_on[done_ids]   # episodes that had assistance
-                self._ep_stats += (helped.sum(), (helped & (info["final_height"] > sp.success_height)).sum())
+                self._ep_stats += (helped.sum(), (helped & ok).sum())
             if self.curriculum is not None:
                 self.curriculum.on_reset(self.height[done_ids])
             self._reset(done_ids)

@@ -40,16 +40,16 @@ def episode_frames(checkpoint, backend, pose, robot="wheeled_biped", terrain="fl
     guidance at this fixed s instead (to look at what a policy does while assisted)."""
     ac, method = None, "passive (zero action)"
     if checkpoint is not None:
-        from .evaluate import policy_from_checkpoint
+        from .evaluate import eval_config, policy_from_checkpoint, with_fixed_assist
         ac, task_cfg, _, d = policy_from_checkpoint(checkpoint)
         method = d["method"]
         robot = task_cfg.robot
-        cfg = dataclasses.replace(task_cfg, backend=backend, terrain=terrain, num_envs=1, seed=seed,
-                                  assist="none", pose=pose, student_fraction=1.0, episode_s=max(seconds, 1.0) + 1,
-                                  spawn_type=None if terrain == "mixed" else terrain, stagger_start=False)
+        cfg = dataclasses.replace(
+            eval_config(task_cfg, backend, terrain, 1, seed, pose=pose, standing=task_cfg.standing_reset,
+                        spawn_type=None if terrain == "mixed" else terrain),
+            episode_s=max(seconds, 1.0) + 1)
         if assist_scale is not None:
-            cfg = dataclasses.replace(cfg, assist="guidance", force=dataclasses.replace(
-                cfg.force, schedule="adaptive", adapt_start=float(assist_scale)))
+            cfg = with_fixed_assist(cfg, assist_scale)
     else:
         cfg = TaskConfig(robot=robot, backend=backend, terrain=terrain, num_envs=1, seed=seed, assist="none",
                          pose=pose, episode_s=max(seconds, 1.0) + 1)

@@ -41,7 +41,7 @@ CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 @pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is installed by .ci/run")
 @pytest.mark.parametrize("backend", ["mujoco", "pybullet"])
 def test_webm_plays_in_headless_chromium(tmp_path, backend):
-    out = render_episode(None, backend, "front", tmp_path / "v.webm", seconds=2.0, width=160, height=120)
+    render_episode(None, backend, "front", tmp_path / "v.webm", seconds=2.0, width=160, height=120)
     page = tmp_path / "p.html"
     page.write_text("""<html><body><video id=v src="v.webm" muted autoplay></video><pre id=o>pending</pre>
 <script>const v=document.getElementById('v');

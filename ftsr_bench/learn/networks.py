@@ -90,15 +90,19 @@ class ActorCritic(nn.Module):
     @torch.no_grad()
     def prepare(self, obs: dict) -> dict:
         """The parts of the inputs that are constant during a PPO update, computed once:
-        normalized groups (the normalizers only change during collection) and the student
-        latent (E_s is detached from the RL loss and trained after the PPO epochs)."""
-        out = {k: (v if k in ("is_student", "history") else self.norm[k](v)) for k, v in obs.items()}
+        normalized groups and history (the normalizers only change during collection) and the
+        student latent (E_s is detached from the RL loss and trained after the PPO epochs).
+        The "_prepared" marker is a per-row tensor so that it survives minibatch indexing."""
+        out = {k: (v if k == "is_student" else self._history(obs) if k == "history" else self.norm[k](v))
+               for k, v in obs.items()}
         if self.ts:
-            out["z_student"] = self.student_encoder(self._history(obs))
+            out["z_student"] = self.student_encoder(out["history"])
         out["_prepared"] = torch.ones(len(obs["policy"]), dtype=torch.bool)
         return out
 
     def _history(self, obs):
+        if "_prepared" in obs:
+            return obs["history"]
         h = obs["history"]
         if not self.normalize:
             return h

@@ -264,7 +264,7 @@ class PPO:
                 stats["kl"] += kl.item()
                 n_up += 1
         stats = {k: v / n_up for k, v in stats.items()}
-        stats.update(self.update_student(obs))
+        stats.update(self.update_student(prepared))
         stats["learning_rate"] = self.lr
         stats["policy_std"] = float(self.policy.std().mean().detach())
         return stats
@@ -275,7 +275,8 @@ class PPO:
         return contextlib.nullcontext()
 
     def update_student(self, obs):
-        """Algorithm 1's last step: E_s regresses the detached teacher latent, all samples."""
+        """Algorithm 1's last step: E_s regresses the detached teacher latent, all samples.
+        obs: the update's inputs (raw or `ActorCritic.prepare`d)."""
         if self.student_optimizer is None:
             return {}
         cfg, M = self.cfg, obs["policy"].shape[0]
