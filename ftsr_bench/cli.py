@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -95,6 +96,10 @@ def build_parser():
     t.add_argument("--device", type=_choice("device", ("cpu", "cuda")), default="cpu")
     t.add_argument("--update-precision", type=_choice("update-precision", ("float32", "bfloat16")),
                    default="float32", help="matmul precision of the PPO update (bfloat16: faster on AVX512-BF16 CPUs)")
+    t.add_argument("--entropy-coef", type=_range("entropy-coef", 0.0, 1.0, float), default=None,
+                   help="entropy bonus weight (default: the method preset's, 0.01)")
+    t.add_argument("--learning-rate", type=_range("learning-rate", 1e-7, 1.0, float), default=None,
+                   help="initial learning rate (default 1e-3; the adaptive-KL rule moves it)")
     t.add_argument("--out", default=None)
     t.add_argument("--resume", action="store_true")
     t.add_argument("--init-from", default=None)
@@ -187,19 +192,20 @@ def _band(text):
     return lo, hi
 
 
+def train_options(args):
+    """The TrainOptions of parsed `train` arguments (each field has a flag of the same name)."""
+    from .train import TrainOptions
+    return TrainOptions(**{f.name: getattr(args, f.name) for f in dataclasses.fields(TrainOptions)})
+
+
 def _dispatch(args):
     import baselines
     if args.cmd == "train":
         from .train import configs_for, train
         method = baselines.get(args.method)
+        options = train_options(args)
         task_cfg, ppo_cfg = configs_for(method, args.robot, args.backend, args.terrain, args.num_envs,
-                                        args.iterations, args.seed, args.network, args.device, args.t_tag,
-                                        f_max_mg=args.f_max_mg, force_schedule=args.force_schedule,
-                                        episode_s=args.episode_s, force_scale_start=args.force_scale_start,
-                                        initial_stage=args.initial_stage,
-                                        update_precision=args.update_precision, adapt_band=args.adapt_band,
-                                        pose_curriculum=args.pose_curriculum, assist_dropout=args.assist_dropout,
-                                        adapt_statistic=args.adapt_statistic)
+                                        args.iterations, args.seed, options)
         out = args.out or f"runs/{args.method}_{args.robot}_{args.backend}_s{args.seed}"
         train(method, task_cfg, ppo_cfg, args.iterations, Path(out), args.seed, args.resume, args.init_from,
               args.checkpoint_every, args.keep_every, progress=not args.no_progress)

@@ -6,6 +6,7 @@ import csv
 import json
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from . import checkpoint
@@ -21,36 +22,61 @@ def build(method, task_cfg: TaskConfig, ppo_cfg: PPOConfig, seed: int):
     return env, learner
 
 
-def configs_for(method, robot, backend, terrain, num_envs, iterations, seed, network="cpu",
-                device="cpu", t_tag=None, f_max_mg=1.47, force_schedule="time", episode_s=None,
-                force_scale_start=1.0, initial_stage=0, update_precision="float32",
-                adapt_band=(0.3, 0.5), pose_curriculum=False, assist_dropout=0.0,
-                adapt_statistic="frac_above_h2"):
+@dataclass(frozen=True)
+class TrainOptions:
+    """The knobs of `ftsr-bench train` beyond method, robot, backend, terrain, envs, iterations
+    and seed: one field per CLI flag of the same name. None = the method preset's value. Values
+    are validated where they land (ForceGuidanceConfig, TaskConfig, PPOConfig)."""
+    network: str = "cpu"                  # "cpu" ([256, 128, 64]) or "paper" ([512, 256, 128])
+    device: str = "cpu"
+    t_tag: int | None = None              # time schedule: assistance ends here (default 3/8 of the run)
+    f_max_mg: float = 1.47                # F_max of Eq. 4 in units of M g
+    force_schedule: str = "time"          # "time" (paper: s = 1 - it / t_tag) or "adaptive"
+    force_scale_start: float = 1.0        # adaptive: initial s
+    adapt_band: tuple[float, float] = (0.3, 0.5)
+    adapt_statistic: str = "frac_above_h2"
+    initial_stage: int = 0
+    episode_s: float | None = None        # training episode length (the lying-idle limit stays 10 s)
+    pose_curriculum: bool = False
+    assist_dropout: float = 0.0
+    update_precision: str = "float32"
+    entropy_coef: float | None = None
+    learning_rate: float | None = None    # initial value; the adaptive-KL rule moves it
+
+
+def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
+                options: TrainOptions | None = None, **fields):
+    """(TaskConfig, PPOConfig) of a method preset; `options` or TrainOptions(**fields) on top."""
     import robots
+    o = options if options is not None else TrainOptions(**fields)
     spec = robots.get(robot)
-    t_tag = t_tag or max(1, int(round(iterations * 3 / 8)))
+    t_tag = o.t_tag or max(1, int(round(iterations * 3 / 8)))
     # F_max ~1.47 m g (400 N on the 27.7 kg wheeled biped), mu = 8 / m
     mass = spec.total_mass or 35.0
-    force = ForceGuidanceConfig(f_max=round(f_max_mg * mass * 9.81, 1), mu=8.0, t_max=10.0, t_tag=t_tag,
-                                schedule=force_schedule, adapt_start=force_scale_start,
-                                adapt_low=adapt_band[0], adapt_high=adapt_band[1],
-                                adapt_statistic=adapt_statistic)
+    force = ForceGuidanceConfig(f_max=round(o.f_max_mg * mass * 9.81, 1), mu=8.0, t_max=10.0, t_tag=t_tag,
+                                schedule=o.force_schedule, adapt_start=o.force_scale_start,
+                                adapt_low=o.adapt_band[0], adapt_high=o.adapt_band[1],
+                                adapt_statistic=o.adapt_statistic)
     from .force import ForceCurriculumConfig
     curriculum = ForceCurriculumConfig(f_start=round(0.6 * mass * 9.81, 1), success_height=spec.success_height)
     task_kw = dict(robot=robot, backend=backend, terrain=terrain, num_envs=num_envs, seed=seed,
                    force=force, curriculum=curriculum, stagger_start=True,
-                   initial_stage=initial_stage, pose_curriculum=pose_curriculum,
-                   assist_dropout=assist_dropout)
-    if episode_s is not None:   # shorter episodes: more resets, i.e. more get-up attempts per step
+                   initial_stage=o.initial_stage, pose_curriculum=o.pose_curriculum,
+                   assist_dropout=o.assist_dropout)
+    if o.episode_s is not None:   # shorter episodes: more resets, i.e. more get-up attempts per step
         # (the lying-idle limit stays 10 s: a 3 s limit ended slow rises as failures)
-        task_kw.update(episode_s=float(episode_s))
+        task_kw.update(episode_s=float(o.episode_s))
     task_kw.update(method.task)
     # exploration noise std 0.5 (x action scale 0.6 rad on the leg pitch joints): with 1.0 the
     # PD-driven joint accelerations made Table II's dof_acc term the largest of all
     # the CPU preset also shares one critic trunk between the reward and cost values
-    ppo_kw = dict(network=network, device=device, init_std=0.5, shared_critic=network == "cpu",
-                  update_precision=update_precision)
+    ppo_kw = dict(network=o.network, device=o.device, init_std=0.5, shared_critic=o.network == "cpu",
+                  update_precision=o.update_precision)
     ppo_kw.update(method.learner)
+    if o.entropy_coef is not None:
+        ppo_kw.update(entropy_coef=o.entropy_coef)
+    if o.learning_rate is not None:
+        ppo_kw.update(learning_rate=o.learning_rate)
     return TaskConfig(**task_kw), PPOConfig(**ppo_kw)
 
 

@@ -19,6 +19,7 @@ def cli(*args, timeout=300):
     (["train", "--update-precision", "fp16"], "valid choices: float32, bfloat16"),
     (["train", "--method", "magic"], "valid choices: ftsr"),
     (["train", "--num-envs", "0"], "out of range"),
+    (["train", "--entropy-coef", "-0.1"], "out of range"),
     (["eval", "--checkpoint", "x.pt", "--episodes", "-3"], "out of range"),
     (["render", "--pose", "upside", "--out", "x.webm"], "valid choices: front, back, left, right"),
     (["eval", "--checkpoint", "/nonexistent/ckpt.pt"], "does not exist"),
@@ -46,3 +47,19 @@ def test_bench_sim_json(tmp_path):
     for k in ("raw_steps_per_s", "backend_steps_per_s", "env_steps_per_s", "ratio"):
         assert d[k] > 0
     assert "backend / raw" in r.stdout
+
+
+def test_train_flags_map_onto_train_options():
+    """Every TrainOptions field has a `train` flag whose default is the field's default, and the
+    flags reach the learner's and the task's configs."""
+    import baselines
+    from ftsr_bench.cli import build_parser, train_options
+    from ftsr_bench.train import TrainOptions, configs_for
+    parser = build_parser()
+    assert train_options(parser.parse_args(["train"])) == TrainOptions()
+    args = parser.parse_args(["train", "--entropy-coef", "0.002", "--learning-rate", "1e-4",
+                              "--assist-dropout", "0.3", "--adapt-band", "0.5,0.7", "--episode-s", "6"])
+    task, ppo = configs_for(baselines.get("ftsr"), "wheeled_biped", "mujoco", "mixed", 8, 10, 0,
+                            train_options(args))
+    assert (ppo.entropy_coef, ppo.learning_rate) == (0.002, 1e-4)
+    assert (task.assist_dropout, task.episode_s, task.force.adapt_low, task.force.adapt_high) == (0.3, 6.0, 0.5, 0.7)
