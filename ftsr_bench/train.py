@@ -81,7 +81,7 @@ def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
 
 
 class Logger:
-    def __init__(self, out: Path, resume: bool):
+    def __init__(self, out: Path, resume: bool, start_iteration: int = 0):
         self.out = out
         self.csv_path = out / "progress.csv"
         self.fields = None
@@ -91,9 +91,25 @@ class Logger:
             self.tb = SummaryWriter(str(out / "tb"))
         except Exception:  # noqa: BLE001 - TensorBoard is optional at run time
             self.tb = None
-        if resume and self.csv_path.exists():
-            with open(self.csv_path) as f:
-                self.fields = next(csv.reader(f), None)
+        if self.csv_path.exists():
+            if resume:
+                self._truncate(start_iteration)
+            else:   # a fresh run into an old directory starts a fresh log
+                self.csv_path.unlink()
+
+    def _truncate(self, start_iteration):
+        """Drop rows logged after the checkpoint a resume starts from (they are re-run), so
+        the CSV has each iteration once."""
+        with open(self.csv_path, newline="") as f:
+            rows = list(csv.reader(f))
+        if not rows:
+            return
+        self.fields = rows[0]
+        keep = [r for r in rows[1:] if r and int(float(r[0])) <= start_iteration]
+        tmp = self.csv_path.with_suffix(".csv.tmp")
+        with open(tmp, "w", newline="") as f:
+            csv.writer(f).writerows([self.fields, *keep])
+        tmp.replace(self.csv_path)
 
     def log(self, it: int, stats: dict):
         row = {"iteration": it, **{k: (float(v) if not isinstance(v, str) else v) for k, v in stats.items()}}
@@ -137,7 +153,7 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
     (out / "config.json").write_text(json.dumps({"method": method.name,
                                                  "task": checkpoint._plain(task_cfg),
                                                  "ppo": checkpoint._plain(ppo_cfg)}, indent=1))
-    logger = Logger(out, resume)
+    logger = Logger(out, resume, learner.iteration)
     bar = None
     if progress:
         from tqdm import tqdm

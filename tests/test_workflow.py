@@ -147,3 +147,24 @@ def test_compare_on_a_local_ray_instance(tmp_path):
         assert json.loads((tmp_path / "out" / "results.json").read_text())[0]["method"] == "no_force"
     finally:
         subprocess.run([ray_bin, "stop", "--force"], capture_output=True, timeout=120, env=env)
+
+
+def test_progress_csv_has_each_iteration_once_after_resume(tmp_path):
+    """A resume from the checkpoint of iteration 3 re-runs 4 and 5: their old rows go; a fresh
+    (non-resume) run into the same directory starts a new log."""
+    import csv
+    from ftsr_bench.train import Logger
+    log = Logger(tmp_path, resume=False)
+    for it in range(1, 6):
+        log.log(it, {"loss": float(it)})
+    log.close()
+    log = Logger(tmp_path, resume=True, start_iteration=3)
+    log.log(4, {"loss": 40.0})
+    log.close()
+    rows = list(csv.DictReader(open(tmp_path / "progress.csv")))
+    assert [int(r["iteration"]) for r in rows] == [1, 2, 3, 4] and rows[-1]["loss"] == "40.0"
+    log = Logger(tmp_path, resume=False)
+    log.log(1, {"loss": 7.0})
+    log.close()
+    rows = list(csv.DictReader(open(tmp_path / "progress.csv")))
+    assert [(r["iteration"], r["loss"]) for r in rows] == [("1", "7.0")]

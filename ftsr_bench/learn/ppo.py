@@ -229,7 +229,9 @@ class PPO:
             perm = torch.randperm(M, device=self.device)
             for i in range(cfg.minibatches):
                 idx = perm[i * mb:(i + 1) * mb]
-                o = {k: v[idx] for k, v in prepared.items()}   # env-group flag travels with its row
+                # env-group flag travels with its row; the history only feeds E_s, whose
+                # latent is already in `prepared` (and `update_student` takes the full batch)
+                o = {k: v[idx] for k, v in prepared.items() if k != "history"}
                 with self._autocast():
                     mean, std, values = self.policy(o)
                 mean, values = mean.float(), values.float()
