@@ -103,6 +103,8 @@ def build_parser():
     t.add_argument("--out", default=None)
     t.add_argument("--resume", action="store_true")
     t.add_argument("--init-from", default=None)
+    t.add_argument("--reset-std", type=_range("reset-std", 0.05, 2.0, float), default=None,
+                   help="with --init-from: start the policy std at this value instead of the source's")
     t.add_argument("--checkpoint-every", type=_range("checkpoint-every", 1, 100000), default=25)
     t.add_argument("--keep-every", type=_range("keep-every", 1, 100000), default=50)
     t.add_argument("--no-progress", action="store_true")
@@ -208,7 +210,7 @@ def _dispatch(args):
                                         args.iterations, args.seed, options)
         out = args.out or f"runs/{args.method}_{args.robot}_{args.backend}_s{args.seed}"
         train(method, task_cfg, ppo_cfg, args.iterations, Path(out), args.seed, args.resume, args.init_from,
-              args.checkpoint_every, args.keep_every, progress=not args.no_progress)
+              args.checkpoint_every, args.keep_every, progress=not args.no_progress, reset_std=args.reset_std)
         return 0
     if args.cmd == "eval":
         from .evaluate import evaluate_checkpoint

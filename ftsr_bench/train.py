@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+
+import torch
 
 from . import checkpoint
 from .config import TaskConfig
@@ -133,7 +136,13 @@ class Logger:
 
 def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, resume: bool = False,
           init_from: str | None = None, checkpoint_every: int = 50, keep_every: int = 100,
-          progress: bool = True, log=print):
+          progress: bool = True, log=print, reset_std: float | None = None):
+    """reset_std (with init_from): start the policy's exploration std at this value instead of
+    the source's (the std is a trained parameter; a lower one makes training rollouts closer to
+    the deterministic policy that is evaluated)."""
+    if reset_std is not None and not init_from:
+        raise ValueError(f"reset_std {reset_std} needs init_from (a checkpoint to continue); valid: "
+                         "--reset-std S together with --init-from CKPT")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     last = out / "checkpoint_last.pt"
@@ -149,7 +158,10 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
     elif init_from:
         d0, _, _ = checkpoint.load(init_from)
         learner.load_state_dict(d0["state"], weights_only_policy=True)
-        log(f"initialized weights from {init_from}")
+        if reset_std is not None:
+            with torch.no_grad():
+                learner.policy.log_std.fill_(math.log(reset_std))
+        log(f"initialized weights from {init_from}" + ("" if reset_std is None else f", policy std {reset_std}"))
     (out / "config.json").write_text(json.dumps({"method": method.name,
                                                  "task": checkpoint._plain(task_cfg),
                                                  "ppo": checkpoint._plain(ppo_cfg)}, indent=1))

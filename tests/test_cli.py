@@ -20,6 +20,7 @@ def cli(*args, timeout=300):
     (["train", "--method", "magic"], "valid choices: ftsr"),
     (["train", "--num-envs", "0"], "out of range"),
     (["train", "--entropy-coef", "-0.1"], "out of range"),
+    (["train", "--reset-std", "0.3", "--iterations", "1"], "needs init_from"),
     (["eval", "--checkpoint", "x.pt", "--episodes", "-3"], "out of range"),
     (["render", "--pose", "upside", "--out", "x.webm"], "valid choices: front, back, left, right"),
     (["eval", "--checkpoint", "/nonexistent/ckpt.pt"], "does not exist"),
