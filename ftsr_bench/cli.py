@@ -91,6 +91,8 @@ def build_parser():
                    help="stage the reward schedule starts in (when continuing a staged run with --init-from)")
     t.add_argument("--episode-s", type=_range("episode-s", 1.0, 600.0, float), default=None,
                    help="training episode length (default 20 s; the lying-idle limit stays 10 s)")
+    t.add_argument("--friction-combine", type=_choice("friction-combine", ("average", "robot")), default="average",
+                   help="DR contact friction: average = (mu + 1) / 2 as the paper's IsaacGym; robot = mu")
     t.add_argument("--seed", type=_range("seed", 0, 2**31 - 1), default=0)
     t.add_argument("--network", type=_choice("network", ("cpu", "paper")), default="cpu")
     t.add_argument("--device", type=_choice("device", ("cpu", "cuda")), default="cpu")
@@ -120,6 +122,9 @@ def build_parser():
                    help="moving variant: forward speed command (m/s) after standing")
     e.add_argument("--num-envs", type=_range("num-envs", 1, 4096), default=200)
     e.add_argument("--standing", action="store_true", help="start standing (balance test of a warm start)")
+    e.add_argument("--friction-combine", type=_choice("friction-combine", ("average", "robot")), default="average",
+                   help="contact friction from the DR table's mu ~ U(0.1, 1.7): average = (mu + 1) / 2 as the "
+                        "paper's IsaacGym (default); robot = mu itself (harsher: down to 0.1)")
     e.add_argument("--json", default=None)
 
     r = sub.add_parser("render", help="render a recovery video (WebM)")
@@ -216,7 +221,7 @@ def _dispatch(args):
         from .evaluate import evaluate_checkpoint
         res = evaluate_checkpoint(args.checkpoint, args.backend, args.terrain, args.episodes, args.seed,
                                   pose=args.pose, command=args.command, num_envs=args.num_envs,
-                                  standing=args.standing)
+                                  standing=args.standing, friction_combine=args.friction_combine)
         print(json.dumps(res, indent=1))
         if args.json:
             _write_json(args.json, res)

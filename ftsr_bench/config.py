@@ -10,6 +10,8 @@ from .force import ForceCurriculumConfig, ForceGuidanceConfig
 from .terrain import TERRAIN_NAMES
 
 POSES = ("front", "back", "left", "right")
+FRICTION_COMBINE = ("average", "robot")
+GROUND_FRICTION = 1.0   # legged_gym's terrain static friction (the paper's IsaacGym setup)
 ASSIST_MODES = ("guidance", "curriculum", "none")
 
 
@@ -66,6 +68,10 @@ class TaskConfig:
     initial_stage: int = 0               # stage the schedule starts in (continuing from weights)
     pose_curriculum: bool = False        # training: sample the poses the policy still fails more often
     assist_dropout: float = 0.0          # training: fraction of episodes without any assistance
+    # contact friction from the DR table's robot friction mu ~ U(0.1, 1.7): "average" = the
+    # paper's simulator (IsaacGym/PhysX averages the two shapes' coefficients with the ground's
+    # 1.0: (mu + 1) / 2 in [0.55, 1.35]); "robot" = mu itself ([0.1, 1.7]; ice at the low end)
+    friction_combine: str = "average"
 
     def __post_init__(self):
         def bad(name, value, valid):
@@ -92,6 +98,8 @@ class TaskConfig:
             bad("single_stage", self.single_stage, "None, 0, 1, 2")
         if not 0.0 <= self.assist_dropout <= 1.0:
             bad("assist_dropout", self.assist_dropout, "0..1")
+        if self.friction_combine not in FRICTION_COMBINE:
+            bad("friction_combine", self.friction_combine, ", ".join(FRICTION_COMBINE))
         if self.initial_stage not in (0, 1, 2):
             bad("initial_stage", self.initial_stage, "0, 1, 2")
         if not 1 <= self.history <= 50:

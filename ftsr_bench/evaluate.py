@@ -82,9 +82,11 @@ def _pre_reset(info, key, current):
 
 
 def eval_config(task_cfg: TaskConfig, backend, terrain, num_envs, seed, pose=None, command=None,
-                as_teacher=False, randomize=True, standing=False, spawn_type=None) -> TaskConfig:
+                as_teacher=False, randomize=True, standing=False, spawn_type=None,
+                friction_combine="average") -> TaskConfig:
     """The evaluation protocol's task: fixed whatever the policy was trained with (standing
-    resets, staggered or shortened episodes, assist dropout, pose curriculum are all off)."""
+    resets, staggered or shortened episodes, assist dropout, pose curriculum are all off; the
+    DR friction rule is the protocol's, "average" = the paper's simulator, by default)."""
     return dataclasses.replace(
         task_cfg, backend=backend, terrain=terrain, num_envs=num_envs, seed=seed,
         assist="none", episode_s=EVAL_EPISODE_S, pose=pose, balanced_poses=pose is None,
@@ -92,7 +94,7 @@ def eval_config(task_cfg: TaskConfig, backend, terrain, num_envs, seed, pose=Non
         idle_s=TaskConfig.idle_s, stagger_start=False, assist_dropout=0.0, pose_curriculum=False,
         fixed_command=None if command is None else (float(command), 0.0, 0.0),
         student_fraction=0.0 if as_teacher else 1.0, randomize=randomize, spawn_type=spawn_type,
-        single_stage=2 if command is not None else task_cfg.single_stage)
+        friction_combine=friction_combine, single_stage=2 if command is not None else task_cfg.single_stage)
 
 
 def with_fixed_assist(cfg: TaskConfig, scale: float) -> TaskConfig:
@@ -103,7 +105,8 @@ def with_fixed_assist(cfg: TaskConfig, scale: float) -> TaskConfig:
 
 
 def evaluate(ac, task_cfg: TaskConfig, backend, terrain, episodes, seed, pose=None, command=None,
-             num_envs=200, as_teacher=False, randomize=True, standing=False, assist_scale=None):
+             num_envs=200, as_teacher=False, randomize=True, standing=False, assist_scale=None,
+             friction_combine="average"):
     """Runs `episodes` episodes of 10 s; returns the summary dict (public JSON keys).
     standing=True evaluates balance from standing resets instead of recovery (warm starts);
     assist_scale (diagnostics only) replays with force guidance at that fixed s."""
@@ -113,7 +116,7 @@ def evaluate(ac, task_cfg: TaskConfig, backend, terrain, episodes, seed, pose=No
     while remaining > 0:
         n = min(num_envs, remaining)
         cfg = eval_config(task_cfg, backend, terrain, n, seed + 1000 * round_, pose, command, as_teacher,
-                          randomize, standing, spawn_type)
+                          randomize, standing, spawn_type, friction_combine)
         if assist_scale is not None:
             cfg = with_fixed_assist(cfg, assist_scale)
         task = FallRecoveryTask(cfg)
@@ -132,17 +135,19 @@ def evaluate(ac, task_cfg: TaskConfig, backend, terrain, episodes, seed, pose=No
         out["per_pose_success"] = {p: float(100 * per_env["success"][idx % 4 == i].mean())
                                    for i, p in enumerate(POSES) if np.any(idx % 4 == i)}
     out.update({"backend": backend, "terrain": terrain, "seed": seed, "command": command,
-                "randomized": randomize, "start": "standing" if standing else "fallen"})
+                "randomized": randomize, "friction_combine": friction_combine,
+                "start": "standing" if standing else "fallen"})
     return out
 
 
 def evaluate_checkpoint(path, backend="mujoco", terrain="flat", episodes=200, seed=12345, pose=None,
-                        command=None, num_envs=200, randomize=True, standing=False):
+                        command=None, num_envs=200, randomize=True, standing=False, friction_combine="average"):
     import baselines
     ac, task_cfg, _, d = policy_from_checkpoint(path)
     as_teacher = baselines.METHODS[d["method"]].eval_as_teacher if d["method"] in baselines.METHODS else False
     res = evaluate(ac, task_cfg, backend, terrain, episodes, seed, pose, command, num_envs,
-                   as_teacher=as_teacher, randomize=randomize, standing=standing)
+                   as_teacher=as_teacher, randomize=randomize, standing=standing,
+                   friction_combine=friction_combine)
     res.update({"checkpoint": str(path), "method": d["method"],
                 "iteration": int(d["state"].get("iteration", 0))})
     return res

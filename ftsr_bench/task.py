@@ -51,7 +51,7 @@ import numpy as np
 import backends
 import robots
 
-from .config import POSES, DomainRandomization, TaskConfig
+from .config import GROUND_FRICTION, POSES, DomainRandomization, TaskConfig
 from .force import AdaptiveScale, ForceCurriculum, assist_costs, assist_wrench, time_factor
 from .rewards import RewardInputs, RewardTable, StageSchedule
 from .rotations import projected_gravity, quat_from_euler, quat_rotate_inverse, yaw_of
@@ -66,6 +66,15 @@ GRID_Y = np.linspace(-0.5, 0.5, 11)
 CONTACT_THRESHOLD = 1.0  # N
 _GRID = tuple(g.ravel()[None] for g in np.meshgrid(GRID_X, GRID_Y, indexing="ij"))
 _DR = DomainRandomization()   # the paper's DR table
+
+
+def contact_friction(robot_mu, combine="average"):
+    """Contact friction coefficient for the DR table's robot friction (both backends apply the
+    coefficient they are given to the robot-ground contact: MuJoCo's max rule against a 0.1
+    terrain, PyBullet's product with a 1.0 ground). "average": PhysX's default rule in the
+    paper's IsaacGym, (mu + 1.0) / 2 against legged_gym's ground friction; "robot": mu."""
+    mu = np.asarray(robot_mu, dtype=float)
+    return (mu + GROUND_FRICTION) / 2.0 if combine == "average" else mu
 
 
 class FallRecoveryTask:
@@ -223,7 +232,8 @@ class FallRecoveryTask:
         self.backend.reset(ids, pos, quat, joints, vel[:, 0], vel[:, 1], np.zeros((k, self.J)))
         if c.randomize:
             self.backend.randomize(ids, {
-                "friction": r.uniform(*dr.friction, k), "restitution": r.uniform(*dr.restitution, k),
+                "friction": contact_friction(r.uniform(*dr.friction, k), c.friction_combine),
+                "restitution": r.uniform(*dr.restitution, k),
                 "base_mass_offset": r.uniform(*dr.base_mass, k),
                 "base_com_offset": np.stack([r.uniform(*dr.com_x, k), r.uniform(*dr.com_y, k),
                                              r.uniform(*dr.com_z, k)], -1),

@@ -174,3 +174,21 @@ def test_assist_dropout_switches_whole_episodes_off():
     assert np.all(info["force"] == 0.0)
     with pytest.raises(ValueError, match="assist_dropout"):
         TaskConfig(assist_dropout=1.5)
+
+
+def test_dr_friction_follows_the_papers_combine_rule():
+    """The DR table's robot friction mu ~ U(0.1, 1.7) reaches the contact as (mu + 1) / 2 (PhysX's
+    average against legged_gym's ground, the paper's simulator) by default, as mu with "robot"."""
+    from ftsr_bench.task import contact_friction
+    assert np.allclose(contact_friction([0.1, 1.0, 1.7]), [0.55, 1.0, 1.35])
+    assert np.allclose(contact_friction([0.1, 1.7], "robot"), [0.1, 1.7])
+    seen = {}
+    for rule in ("average", "robot"):
+        task = FallRecoveryTask(TaskConfig(num_envs=64, friction_combine=rule))
+        fr = task.backend.batch.expanded("geom_friction")[:, task.backend.robot_geoms[0], 0]
+        seen[rule] = fr
+        task.backend.close()
+    assert 0.55 <= seen["average"].min() and seen["average"].max() <= 1.35
+    assert seen["robot"].min() < 0.3 and seen["robot"].max() > 1.5
+    with pytest.raises(ValueError, match="friction_combine"):
+        TaskConfig(friction_combine="max")
