@@ -56,3 +56,31 @@ def test_pybullet_bad_urdf(biped, tmp_path):
     spec = dataclasses.replace(biped, urdf_path=str(bad))
     with pytest.raises(ValueError, match="could not load"):
         backends.make("pybullet", spec, "flat", 1, num_workers=1)
+
+
+@pytest.mark.parametrize("name", ["mujoco", "pybullet"])
+def test_randomized_friction_is_the_contact_friction(biped, name):
+    """Both backends apply the friction they are given to the robot-ground contact (whatever
+    their combine rule), so the task's DR friction means the same in both: a lying robot pushed
+    with 0.5 m g slides at mu = 0.1 and holds at mu = 1.7."""
+    from conftest import lying_pose
+    n = 2
+    kw = {"num_workers": 1} if name == "pybullet" else {}
+    be = backends.make(name, biped, "flat", n, **kw)
+    try:
+        pos, quat, q = lying_pose(biped, n)
+        be.reset(np.arange(n), pos, quat, q)
+        hold = np.tile(biped.arr("default_joint_pos"), (n, 1))
+        wheels = np.zeros((n, len(biped.wheel_joints)))
+        for _ in range(100):   # settle, 2 s
+            be.step(hold, wheels)
+        be.randomize(np.arange(n), {"friction": np.array([0.1, 1.7])})
+        x0 = be.state().base_pos[:, 0].copy()
+        push = np.zeros((n, 3))
+        push[:, 0] = 0.5 * be.total_mass * 9.81
+        for _ in range(25):    # 0.5 s
+            be.step(hold, wheels, (push, np.zeros((n, 3))))
+        dx = be.state().base_pos[:, 0] - x0
+        assert dx[0] > 0.2 and abs(dx[1]) < 0.02, dx
+    finally:
+        be.close()
