@@ -49,7 +49,10 @@ def build_parser():
     from backends import BACKENDS
     from robots import ROBOTS
 
-    from .config import POSES
+    from .config import FRICTION_COMBINE, POSES
+    from .evaluate import EVAL_FRICTION_COMBINE
+    from .force import ADAPT_STATISTICS, FORCE_SCHEDULES
+    from .learn.config import NETWORK_PRESETS, UPDATE_PRECISIONS
     from .terrain import TERRAIN_NAMES
     import baselines
 
@@ -75,7 +78,7 @@ def build_parser():
                    help="iteration at which assistance ends (default 3/8 of --iterations)")
     t.add_argument("--f-max-mg", type=_range("f-max-mg", 0.0, 5.0, float), default=1.47,
                    help="F_max of Eq. 4 in units of the robot's weight (default 1.47 m g)")
-    t.add_argument("--force-schedule", type=_choice("force-schedule", ("time", "adaptive")), default="time",
+    t.add_argument("--force-schedule", type=_choice("force-schedule", FORCE_SCHEDULES), default="time",
                    help="time: s = 1 - it / t_tag (paper); adaptive: s lowered only while the policy succeeds")
     t.add_argument("--force-scale-start", type=_range("force-scale-start", 0.0, 1.0, float), default=1.0,
                    help="adaptive schedule: initial s (e.g. when continuing from an assisted policy)")
@@ -85,18 +88,18 @@ def build_parser():
                    help="sample the fallen poses the policy still fails more often (weights 1 - success + 0.2)")
     t.add_argument("--assist-dropout", type=_range("assist-dropout", 0.0, 1.0, float), default=0.0,
                    help="fraction of training episodes with no assistance at all")
-    t.add_argument("--adapt-statistic", type=_choice("adapt-statistic", ("frac_above_h2", "episode_success")),
+    t.add_argument("--adapt-statistic", type=_choice("adapt-statistic", ADAPT_STATISTICS),
                    default="frac_above_h2", help="what --adapt-band applies to")
     t.add_argument("--initial-stage", type=_range("initial-stage", 0, 2), default=0,
                    help="stage the reward schedule starts in (when continuing a staged run with --init-from)")
     t.add_argument("--episode-s", type=_range("episode-s", 1.0, 600.0, float), default=None,
                    help="training episode length (default 20 s; the lying-idle limit stays 10 s)")
-    t.add_argument("--friction-combine", type=_choice("friction-combine", ("average", "robot")), default="average",
+    t.add_argument("--friction-combine", type=_choice("friction-combine", FRICTION_COMBINE), default="average",
                    help="DR contact friction: average = (mu + 1) / 2 as the paper's IsaacGym; robot = mu")
     t.add_argument("--seed", type=_range("seed", 0, 2**31 - 1), default=0)
-    t.add_argument("--network", type=_choice("network", ("cpu", "paper")), default="cpu")
+    t.add_argument("--network", type=_choice("network", tuple(NETWORK_PRESETS)), default="cpu")
     t.add_argument("--device", type=_choice("device", ("cpu", "cuda")), default="cpu")
-    t.add_argument("--update-precision", type=_choice("update-precision", ("float32", "bfloat16")),
+    t.add_argument("--update-precision", type=_choice("update-precision", UPDATE_PRECISIONS),
                    default="float32", help="matmul precision of the PPO update (bfloat16: faster on AVX512-BF16 CPUs)")
     t.add_argument("--entropy-coef", type=_range("entropy-coef", 0.0, 1.0, float), default=None,
                    help="entropy bonus weight (default: the method preset's, 0.01)")
@@ -122,7 +125,7 @@ def build_parser():
                    help="moving variant: forward speed command (m/s) after standing")
     e.add_argument("--num-envs", type=_range("num-envs", 1, 4096), default=200)
     e.add_argument("--standing", action="store_true", help="start standing (balance test of a warm start)")
-    e.add_argument("--friction-combine", type=_choice("friction-combine", ("average", "robot")), default="average",
+    e.add_argument("--friction-combine", type=_choice("friction-combine", FRICTION_COMBINE), default=EVAL_FRICTION_COMBINE,
                    help="contact friction from the DR table's mu ~ U(0.1, 1.7): average = (mu + 1) / 2 as the "
                         "paper's IsaacGym (default); robot = mu itself (harsher: down to 0.1)")
     e.add_argument("--json", default=None)

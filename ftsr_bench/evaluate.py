@@ -15,6 +15,7 @@ from .metrics import EpisodeMetrics, summarize
 from .task import FallRecoveryTask
 
 EVAL_EPISODE_S = 10.0
+EVAL_FRICTION_COMBINE = "average"   # the paper's simulator's contact friction (TaskConfig.friction_combine)
 
 
 def policy_from_checkpoint(path):
@@ -83,10 +84,10 @@ def _pre_reset(info, key, current):
 
 def eval_config(task_cfg: TaskConfig, backend, terrain, num_envs, seed, pose=None, command=None,
                 as_teacher=False, randomize=True, standing=False, spawn_type=None,
-                friction_combine="average") -> TaskConfig:
+                friction_combine=EVAL_FRICTION_COMBINE) -> TaskConfig:
     """The evaluation protocol's task: fixed whatever the policy was trained with (standing
     resets, staggered or shortened episodes, assist dropout, pose curriculum are all off; the
-    DR friction rule is the protocol's, "average" = the paper's simulator, by default)."""
+    DR friction rule is the protocol's, EVAL_FRICTION_COMBINE, by default)."""
     return dataclasses.replace(
         task_cfg, backend=backend, terrain=terrain, num_envs=num_envs, seed=seed,
         assist="none", episode_s=EVAL_EPISODE_S, pose=pose, balanced_poses=pose is None,
@@ -106,7 +107,7 @@ def with_fixed_assist(cfg: TaskConfig, scale: float) -> TaskConfig:
 
 def evaluate(ac, task_cfg: TaskConfig, backend, terrain, episodes, seed, pose=None, command=None,
              num_envs=200, as_teacher=False, randomize=True, standing=False, assist_scale=None,
-             friction_combine="average"):
+             friction_combine=EVAL_FRICTION_COMBINE):
     """Runs `episodes` episodes of 10 s; returns the summary dict (public JSON keys).
     standing=True evaluates balance from standing resets instead of recovery (warm starts);
     assist_scale (diagnostics only) replays with force guidance at that fixed s."""
@@ -141,7 +142,7 @@ def evaluate(ac, task_cfg: TaskConfig, backend, terrain, episodes, seed, pose=No
 
 
 def evaluate_checkpoint(path, backend="mujoco", terrain="flat", episodes=200, seed=12345, pose=None,
-                        command=None, num_envs=200, randomize=True, standing=False, friction_combine="average"):
+                        command=None, num_envs=200, randomize=True, standing=False, friction_combine=EVAL_FRICTION_COMBINE):
     import baselines
     ac, task_cfg, _, d = policy_from_checkpoint(path)
     as_teacher = baselines.METHODS[d["method"]].eval_as_teacher if d["method"] in baselines.METHODS else False

@@ -21,6 +21,9 @@ import numpy as np
 
 from .rotations import body_y_axis, body_z_axis
 
+FORCE_SCHEDULES = ("time", "adaptive")
+ADAPT_STATISTICS = ("frac_above_h2", "episode_success")
+
 
 @dataclass(frozen=True)
 class ForceGuidanceConfig:
@@ -41,11 +44,12 @@ class ForceGuidanceConfig:
     adapt_statistic: str = "frac_above_h2"
 
     def __post_init__(self):
-        if self.schedule not in ("time", "adaptive"):
-            raise ValueError(f"ForceGuidanceConfig.schedule {self.schedule!r} is not valid; valid choices: time, adaptive")
-        if self.adapt_statistic not in ("frac_above_h2", "episode_success"):
+        if self.schedule not in FORCE_SCHEDULES:
+            raise ValueError(f"ForceGuidanceConfig.schedule {self.schedule!r} is not valid; "
+                             f"valid choices: {', '.join(FORCE_SCHEDULES)}")
+        if self.adapt_statistic not in ADAPT_STATISTICS:
             raise ValueError(f"ForceGuidanceConfig.adapt_statistic {self.adapt_statistic!r} is not valid; "
-                             "valid choices: frac_above_h2, episode_success")
+                             f"valid choices: {', '.join(ADAPT_STATISTICS)}")
         if not 0 <= self.adapt_start <= 1:
             raise ValueError(f"ForceGuidanceConfig.adapt_start = {self.adapt_start} must be in [0, 1]")
         if not (0 < self.adapt_step <= 1 and 0 <= self.adapt_low <= self.adapt_high <= 1):

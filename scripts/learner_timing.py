@@ -1,6 +1,5 @@
 """Per-iteration collection vs update time for the CPU and paper network presets (and the CPU
 preset with a bfloat16 update): python scripts/learner_timing.py [--quick]"""
-import dataclasses
 import json
 import os
 import sys
@@ -18,8 +17,7 @@ if quick:
 out = {}
 for n, net, prec, terrain in cases:
     m = baselines.get("ftsr")
-    t, p = configs_for(m, "wheeled_biped", "mujoco", terrain, n, 100, 0, network=net)
-    p = dataclasses.replace(p, update_precision=prec)
+    t, p = configs_for(m, "wheeled_biped", "mujoco", terrain, n, 100, 0, network=net, update_precision=prec)
     env, learner = build(m, t, p, 0)
     for _ in range(2):
         learner.iterate()   # warm-up (the robots fall and settle)

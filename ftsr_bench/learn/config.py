@@ -7,6 +7,7 @@ NETWORK_PRESETS = {
     "cpu": ((256, 128, 64), (128, 64)),       # actor/critic hidden, encoder hidden
     "paper": ((512, 256, 128), (256, 128)),   # the paper's Table I
 }
+UPDATE_PRECISIONS = ("float32", "bfloat16")
 
 
 @dataclass(frozen=True)
@@ -66,6 +67,6 @@ class PPOConfig:
         check(self.init_std > 0 and self.min_std > 0, "init_std/min_std", (self.init_std, self.min_std), "> 0")
         check(len(self.group_weights) == len(self.reward_groups), "group_weights", self.group_weights,
               "one weight per reward group")
-        check(self.update_precision in ("float32", "bfloat16"), "update_precision", self.update_precision,
-              "float32, bfloat16")
+        check(self.update_precision in UPDATE_PRECISIONS, "update_precision", self.update_precision,
+              ", ".join(UPDATE_PRECISIONS))
         check(self.device.split(":")[0] in ("cpu", "cuda"), "device", self.device, "cpu, cuda")
