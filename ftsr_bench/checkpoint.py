@@ -92,9 +92,9 @@ def load(path):
         raise CheckpointError(f"checkpoint {str(path)!r} is not an ftsr-bench checkpoint "
                               f"(format {d.get('format') if isinstance(d, dict) else type(d).__name__!r}, "
                               f"expected {FORMAT!r})")
-    if isinstance(d.get("task_config"), dict) and "friction_combine" not in d["task_config"]:
-        # written before the field existed: those runs applied the robot's coefficient as is
-        d["task_config"] = {**d["task_config"], "friction_combine": "robot"}
+    if isinstance(d.get("task_config"), dict):
+        # written before these fields existed: those runs applied the robot's coefficients as is
+        d["task_config"] = {"friction_combine": "robot", "restitution_combine": "robot", **d["task_config"]}
     try:
         task_cfg = _tuples(d["task_config"], TaskConfig)
         ppo_cfg = _tuples(d["ppo_config"], PPOConfig)

@@ -30,6 +30,15 @@ def _range(name, lo, hi, typ=int):
     return parse
 
 
+def _terrain(s):
+    from .terrain import terrain_types
+    try:
+        terrain_types(s)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return s
+
+
 def _choice(name, choices):
     def parse(s):
         if s not in choices:
@@ -49,8 +58,8 @@ def build_parser():
     from backends import BACKENDS
     from robots import ROBOTS
 
-    from .config import FRICTION_COMBINE, POSES
-    from .evaluate import EVAL_FRICTION_COMBINE
+    from .config import FRICTION_COMBINE, POSES, RESTITUTION_COMBINE
+    from .evaluate import EVAL_FRICTION_COMBINE, EVAL_RESTITUTION_COMBINE
     from .force import ADAPT_STATISTICS, FORCE_SCHEDULES
     from .learn.config import NETWORK_PRESETS, UPDATE_PRECISIONS
     from .terrain import TERRAIN_NAMES
@@ -61,7 +70,7 @@ def build_parser():
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=Parser)
     robot = dict(type=_choice("robot", ROBOTS), default="wheeled_biped")
     backend = dict(type=_choice("backend", BACKENDS), default="mujoco")
-    terrain = dict(type=_choice("terrain", TERRAIN_NAMES), default="flat")
+    terrain = dict(type=_terrain, default="flat")
 
     d = sub.add_parser("demo", help="the main job: evaluate shipped checkpoints, render, report")
     d.add_argument("--out", default="runs/demo")
@@ -71,7 +80,8 @@ def build_parser():
     t.add_argument("--method", type=_choice("method", tuple(baselines.METHODS)), default="ftsr")
     t.add_argument("--robot", **robot)
     t.add_argument("--backend", **backend)
-    t.add_argument("--terrain", type=_choice("terrain", TERRAIN_NAMES), default="mixed")
+    t.add_argument("--terrain", type=_terrain, default="mixed",
+                   help=f"{', '.join(TERRAIN_NAMES)}, or distinct types joined by '+' (e.g. flat+slope)")
     t.add_argument("--num-envs", type=_range("num-envs", 1, 65536), default=512)
     t.add_argument("--iterations", type=_range("iterations", 1, 1_000_000), default=800)
     t.add_argument("--t-tag", type=_range("t-tag", 1, 1_000_000), default=None,
@@ -96,6 +106,8 @@ def build_parser():
                    help="training episode length (default 20 s; the lying-idle limit stays 10 s)")
     t.add_argument("--friction-combine", type=_choice("friction-combine", FRICTION_COMBINE), default="average",
                    help="DR contact friction: average = (mu + 1) / 2 as the paper's IsaacGym; robot = mu")
+    t.add_argument("--restitution-combine", type=_choice("restitution-combine", RESTITUTION_COMBINE), default="average",
+                   help="DR contact restitution: average = e / 2 as the paper's IsaacGym (ground 0); robot = e")
     t.add_argument("--seed", type=_range("seed", 0, 2**31 - 1), default=0)
     t.add_argument("--network", type=_choice("network", tuple(NETWORK_PRESETS)), default="cpu")
     t.add_argument("--device", type=_choice("device", ("cpu", "cuda")), default="cpu")
@@ -128,6 +140,10 @@ def build_parser():
     e.add_argument("--friction-combine", type=_choice("friction-combine", FRICTION_COMBINE), default=EVAL_FRICTION_COMBINE,
                    help="contact friction from the DR table's mu ~ U(0.1, 1.7): average = (mu + 1) / 2 as the "
                         "paper's IsaacGym (default); robot = mu itself (harsher: down to 0.1)")
+    e.add_argument("--restitution-combine", type=_choice("restitution-combine", RESTITUTION_COMBINE),
+                   default=EVAL_RESTITUTION_COMBINE,
+                   help="contact restitution from the DR table's e ~ U(0.3, 1.0): average = e / 2 as the "
+                        "paper's IsaacGym (default); robot = e itself (PyBullet: up to perfectly elastic)")
     e.add_argument("--json", default=None)
 
     r = sub.add_parser("render", help="render a recovery video (WebM)")
@@ -224,7 +240,8 @@ def _dispatch(args):
         from .evaluate import evaluate_checkpoint
         res = evaluate_checkpoint(args.checkpoint, args.backend, args.terrain, args.episodes, args.seed,
                                   pose=args.pose, command=args.command, num_envs=args.num_envs,
-                                  standing=args.standing, friction_combine=args.friction_combine)
+                                  standing=args.standing, friction_combine=args.friction_combine,
+                                  restitution_combine=args.restitution_combine)
         print(json.dumps(res, indent=1))
         if args.json:
             _write_json(args.json, res)

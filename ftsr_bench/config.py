@@ -7,11 +7,13 @@ from backends import BACKENDS
 from robots import ROBOTS
 
 from .force import ForceCurriculumConfig, ForceGuidanceConfig
-from .terrain import TERRAIN_NAMES
+from .terrain import TERRAIN_NAMES, terrain_types
 
 POSES = ("front", "back", "left", "right")
 FRICTION_COMBINE = ("average", "robot")
 GROUND_FRICTION = 1.0   # legged_gym's terrain static friction (the paper's IsaacGym setup)
+RESTITUTION_COMBINE = ("average", "robot")
+GROUND_RESTITUTION = 0.0   # legged_gym's terrain restitution
 ASSIST_MODES = ("guidance", "curriculum", "none")
 
 
@@ -72,6 +74,10 @@ class TaskConfig:
     # paper's simulator (IsaacGym/PhysX averages the two shapes' coefficients with the ground's
     # 1.0: (mu + 1) / 2 in [0.55, 1.35]); "robot" = mu itself ([0.1, 1.7]; ice at the low end)
     friction_combine: str = "average"
+    # contact restitution from the DR table's robot restitution e ~ U(0.3, 1.0), by the same
+    # reasoning: "average" = PhysX's default with legged_gym's ground 0.0: e / 2 in [0.15, 0.5];
+    # "robot" = e itself (PyBullet then bounces up to perfectly elastically)
+    restitution_combine: str = "average"
 
     def __post_init__(self):
         def bad(name, value, valid):
@@ -80,8 +86,10 @@ class TaskConfig:
             bad("robot", self.robot, ", ".join(ROBOTS))
         if self.backend not in BACKENDS:
             bad("backend", self.backend, ", ".join(BACKENDS))
-        if self.terrain not in TERRAIN_NAMES:
-            bad("terrain", self.terrain, ", ".join(TERRAIN_NAMES))
+        try:
+            terrain_types(self.terrain)
+        except ValueError:
+            bad("terrain", self.terrain, ", ".join(TERRAIN_NAMES) + ", or types joined by '+'")
         if self.pose is not None and self.pose not in POSES:
             bad("pose", self.pose, ", ".join(POSES))
         if self.assist not in ASSIST_MODES:
@@ -100,6 +108,8 @@ class TaskConfig:
             bad("assist_dropout", self.assist_dropout, "0..1")
         if self.friction_combine not in FRICTION_COMBINE:
             bad("friction_combine", self.friction_combine, ", ".join(FRICTION_COMBINE))
+        if self.restitution_combine not in RESTITUTION_COMBINE:
+            bad("restitution_combine", self.restitution_combine, ", ".join(RESTITUTION_COMBINE))
         if self.initial_stage not in (0, 1, 2):
             bad("initial_stage", self.initial_stage, "0, 1, 2")
         if not 1 <= self.history <= 50:

@@ -103,6 +103,45 @@ def check_settle(spec, bes):
                    "the resting pose depends on friction and contact models; same within ~5 deg")]
 
 
+def drop_rebound(be, spec, restitution, drop=0.55):
+    """Drops the supine robot (joints held) from `drop` m above its rest height, one env per
+    restitution value; -> (height regained after the first touchdown's lowest point, height
+    range over the second second), metres."""
+    e = np.asarray(restitution, dtype=float)
+    n = len(e)
+    quat = quat_from_euler(np.zeros(n), np.full(n, -np.pi / 2), np.zeros(n))
+    pos = np.zeros((n, 3))
+    pos[:, 2] = 0.05 + drop
+    be.randomize(np.arange(n), {"restitution": e})
+    be.reset(np.arange(n), pos, quat, np.tile(spec.arr("default_joint_pos"), (n, 1)))
+    q, w = _hold(spec, n)
+    z = []
+    for _ in range(100):   # 2 s
+        be.step(q, w)
+        z.append(be.state().base_pos[:, 2].copy())
+    z = np.array(z)
+    rebound = np.zeros(n)
+    for i in range(n):
+        first = int(np.argmax(z[:, i] < 0.15))          # first touchdown (supine rest: ~0.05 m)
+        trough = first + int(np.argmin(z[first:first + 10, i]))
+        rebound[i] = z[trough:, i].max() - z[trough, i]
+    return rebound, z[50:].max(0) - z[50:].min(0)
+
+
+def check_bounce(spec, bes):
+    res = {}
+    for name, be in bes.items():   # one env each: one drop per value
+        res[name] = np.concatenate([drop_rebound(be, spec, [e])[0] for e in (0.15, 0.5)])
+        be.randomize([0], {"restitution": np.zeros(1)})   # back to both backends' default
+    gaps = np.abs(res["mujoco"] - res["pybullet"])
+    meas = {name: {"rebound_m": r.round(3).tolist()} for name, r in res.items()}
+    return [_check("drop from 0.55 m, contact restitution 0.15: rebound gap (m)", meas, gaps[0], 0.03,
+                   "the lowest contact value of the paper's rule (e / 2): both regain only a few cm"),
+            _check("drop from 0.55 m, contact restitution 0.5: rebound gap (m)", None, gaps[1], 0.12,
+                   "PyBullet applies e as a coefficient of restitution, MuJoCo's soft contact only "
+                   "lowers its damping ratio (no rebound velocity): PyBullet bounces higher")]
+
+
 def check_pd_step(spec, bes):
     """Hovering at m g, a step of +0.4 rad on the first leg pitch joint; compare trajectories."""
     j = 1 if spec.name == "wheeled_biped" else spec.joint_names.index("left_knee_joint")
@@ -183,7 +222,7 @@ def run_checks(robot: str) -> dict:
     try:
         checks = []
         for fn in (check_model, check_free_fall, check_hover, check_settle, check_pd_step, check_wheels,
-                   check_contact_force):
+                   check_contact_force, check_bounce):
             checks += fn(spec, bes)
     finally:
         for be in bes.values():

@@ -13,9 +13,11 @@ from .learn.config import NETWORK_PRESETS
 from .learn.networks import ActorCritic
 from .metrics import EpisodeMetrics, summarize
 from .task import FallRecoveryTask
+from .terrain import spawn_type_of
 
 EVAL_EPISODE_S = 10.0
 EVAL_FRICTION_COMBINE = "average"   # the paper's simulator's contact friction (TaskConfig.friction_combine)
+EVAL_RESTITUTION_COMBINE = "average"   # and its contact restitution (TaskConfig.restitution_combine)
 
 
 def policy_from_checkpoint(path):
@@ -84,10 +86,12 @@ def _pre_reset(info, key, current):
 
 def eval_config(task_cfg: TaskConfig, backend, terrain, num_envs, seed, pose=None, command=None,
                 as_teacher=False, randomize=True, standing=False, spawn_type=None,
-                friction_combine=EVAL_FRICTION_COMBINE) -> TaskConfig:
+                friction_combine=EVAL_FRICTION_COMBINE,
+                restitution_combine=EVAL_RESTITUTION_COMBINE) -> TaskConfig:
     """The evaluation protocol's task: fixed whatever the policy was trained with (standing
     resets, staggered or shortened episodes, assist dropout, pose curriculum are all off; the
-    DR friction rule is the protocol's, EVAL_FRICTION_COMBINE, by default)."""
+    DR friction and restitution rules are the protocol's, EVAL_FRICTION_COMBINE and
+    EVAL_RESTITUTION_COMBINE, by default)."""
     return dataclasses.replace(
         task_cfg, backend=backend, terrain=terrain, num_envs=num_envs, seed=seed,
         assist="none", episode_s=EVAL_EPISODE_S, pose=pose, balanced_poses=pose is None,
@@ -95,7 +99,8 @@ def eval_config(task_cfg: TaskConfig, backend, terrain, num_envs, seed, pose=Non
         idle_s=TaskConfig.idle_s, stagger_start=False, assist_dropout=0.0, pose_curriculum=False,
         fixed_command=None if command is None else (float(command), 0.0, 0.0),
         student_fraction=0.0 if as_teacher else 1.0, randomize=randomize, spawn_type=spawn_type,
-        friction_combine=friction_combine, single_stage=2 if command is not None else task_cfg.single_stage)
+        friction_combine=friction_combine,
+        restitution_combine=restitution_combine, single_stage=2 if command is not None else task_cfg.single_stage)
 
 
 def with_fixed_assist(cfg: TaskConfig, scale: float) -> TaskConfig:
@@ -107,17 +112,17 @@ def with_fixed_assist(cfg: TaskConfig, scale: float) -> TaskConfig:
 
 def evaluate(ac, task_cfg: TaskConfig, backend, terrain, episodes, seed, pose=None, command=None,
              num_envs=200, as_teacher=False, randomize=True, standing=False, assist_scale=None,
-             friction_combine=EVAL_FRICTION_COMBINE):
+             friction_combine=EVAL_FRICTION_COMBINE, restitution_combine=EVAL_RESTITUTION_COMBINE):
     """Runs `episodes` episodes of 10 s; returns the summary dict (public JSON keys).
     standing=True evaluates balance from standing resets instead of recovery (warm starts);
     assist_scale (diagnostics only) replays with force guidance at that fixed s."""
     per_env_all = []
     remaining, round_ = episodes, 0
-    spawn_type = None if terrain == "mixed" else terrain
+    spawn_type = spawn_type_of(terrain)
     while remaining > 0:
         n = min(num_envs, remaining)
         cfg = eval_config(task_cfg, backend, terrain, n, seed + 1000 * round_, pose, command, as_teacher,
-                          randomize, standing, spawn_type, friction_combine)
+                          randomize, standing, spawn_type, friction_combine, restitution_combine)
         if assist_scale is not None:
             cfg = with_fixed_assist(cfg, assist_scale)
         task = FallRecoveryTask(cfg)
@@ -137,18 +142,20 @@ def evaluate(ac, task_cfg: TaskConfig, backend, terrain, episodes, seed, pose=No
                                    for i, p in enumerate(POSES) if np.any(idx % 4 == i)}
     out.update({"backend": backend, "terrain": terrain, "seed": seed, "command": command,
                 "randomized": randomize, "friction_combine": friction_combine,
+                "restitution_combine": restitution_combine,
                 "start": "standing" if standing else "fallen"})
     return out
 
 
 def evaluate_checkpoint(path, backend="mujoco", terrain="flat", episodes=200, seed=12345, pose=None,
-                        command=None, num_envs=200, randomize=True, standing=False, friction_combine=EVAL_FRICTION_COMBINE):
+                        command=None, num_envs=200, randomize=True, standing=False, friction_combine=EVAL_FRICTION_COMBINE,
+                        restitution_combine=EVAL_RESTITUTION_COMBINE):
     import baselines
     ac, task_cfg, _, d = policy_from_checkpoint(path)
     as_teacher = baselines.METHODS[d["method"]].eval_as_teacher if d["method"] in baselines.METHODS else False
     res = evaluate(ac, task_cfg, backend, terrain, episodes, seed, pose, command, num_envs,
                    as_teacher=as_teacher, randomize=randomize, standing=standing,
-                   friction_combine=friction_combine)
+                   friction_combine=friction_combine, restitution_combine=restitution_combine)
     res.update({"checkpoint": str(path), "method": d["method"],
                 "iteration": int(d["state"].get("iteration", 0))})
     return res

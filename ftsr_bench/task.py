@@ -51,7 +51,7 @@ import numpy as np
 import backends
 import robots
 
-from .config import GROUND_FRICTION, POSES, DomainRandomization, TaskConfig
+from .config import GROUND_FRICTION, GROUND_RESTITUTION, POSES, DomainRandomization, TaskConfig
 from .force import AdaptiveScale, ForceCurriculum, assist_costs, assist_wrench, time_factor
 from .rewards import RewardInputs, RewardTable, StageSchedule
 from .rotations import projected_gravity, quat_from_euler, quat_rotate_inverse, yaw_of
@@ -75,6 +75,14 @@ def contact_friction(robot_mu, combine="average"):
     paper's IsaacGym, (mu + 1.0) / 2 against legged_gym's ground friction; "robot": mu."""
     mu = np.asarray(robot_mu, dtype=float)
     return (mu + GROUND_FRICTION) / 2.0 if combine == "average" else mu
+
+
+def contact_restitution(robot_e, combine="average"):
+    """Contact restitution for the DR table's robot restitution (PyBullet multiplies it with a
+    1.0 ground, i.e. applies it as is; MuJoCo maps it onto the contact damping ratio).
+    "average": PhysX's default rule, (e + 0.0) / 2 against legged_gym's ground; "robot": e."""
+    e = np.asarray(robot_e, dtype=float)
+    return (e + GROUND_RESTITUTION) / 2.0 if combine == "average" else e
 
 
 class FallRecoveryTask:
@@ -233,7 +241,7 @@ class FallRecoveryTask:
         if c.randomize:
             self.backend.randomize(ids, {
                 "friction": contact_friction(r.uniform(*dr.friction, k), c.friction_combine),
-                "restitution": r.uniform(*dr.restitution, k),
+                "restitution": contact_restitution(r.uniform(*dr.restitution, k), c.restitution_combine),
                 "base_mass_offset": r.uniform(*dr.base_mass, k),
                 "base_com_offset": np.stack([r.uniform(*dr.com_x, k), r.uniform(*dr.com_y, k),
                                              r.uniform(*dr.com_z, k)], -1),

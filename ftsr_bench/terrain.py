@@ -15,7 +15,9 @@ same height map.
 | `discrete` | 0.4 m square blocks of height U(0, 0.12 m * d)                           |
 | `rough`    | uniform noise U(-0.03 m * d, 0.03 m * d) on a 0.1 m grid, interpolated   |
 
-`mixed` is all five types. Environments spawn at tile centres.
+`mixed` is all five types; a `+`-joined list of distinct types (e.g. `flat+slope`) is those
+columns in that order (a training mix that weights some types more than `mixed` does).
+Environments spawn at tile centres, env i on tile i mod num_tiles.
 """
 from __future__ import annotations
 
@@ -37,9 +39,25 @@ MAX_ROUGHNESS = 0.03
 ROUGH_CELL = 0.1
 
 
+def terrain_types(name: str) -> tuple[str, ...]:
+    """The tile types of a terrain name: `mixed` -> all five, `flat+slope` -> (flat, slope)."""
+    if name == "mixed":
+        return TERRAIN_TYPES
+    parts = tuple(name.split("+")) if isinstance(name, str) else ()
+    if not parts or any(p not in TERRAIN_TYPES for p in parts) or len(set(parts)) != len(parts):
+        raise ValueError(f"unknown terrain {name!r}; valid choices: {', '.join(TERRAIN_NAMES)}, "
+                         f"or distinct types joined by '+' (e.g. flat+slope)")
+    return parts
+
+
+def spawn_type_of(name: str) -> str | None:
+    """The tile type evaluation spawns on: the type itself for a one-type terrain, else None (all)."""
+    types = terrain_types(name)
+    return types[0] if len(types) == 1 else None
+
+
 def _check_name(name: str) -> None:
-    if name not in TERRAIN_NAMES:
-        raise ValueError(f"unknown terrain {name!r}; valid choices: {', '.join(TERRAIN_NAMES)}")
+    terrain_types(name)
 
 
 @dataclass
@@ -64,7 +82,7 @@ class Terrain:
             raise ValueError(f"tile_size {tile_size} out of range; valid: 2..40 m")
         if not 0.01 <= resolution <= 0.2:
             raise ValueError(f"resolution {resolution} out of range; valid: 0.01..0.2 m")
-        types = TERRAIN_TYPES if name == "mixed" else (name,)
+        types = terrain_types(name)
         n_tile = int(round(tile_size / resolution))
         nx, ny = n_tile * len(types) + 1, n_tile * levels + 1
         heights = np.zeros((nx, ny))
@@ -104,7 +122,6 @@ class Terrain:
         Returns (num_envs, 3) positions (z = ground height) and (num_envs,) tile indices."""
         tiles = np.arange(self.num_tiles)
         if only_type is not None:
-            _check_name(only_type)
             if only_type not in self.types:
                 raise ValueError(f"terrain type {only_type!r} not in this terrain; valid choices: {', '.join(self.types)}")
             tiles = tiles[np.array(self.tile_types()) == only_type]

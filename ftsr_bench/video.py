@@ -10,6 +10,7 @@ import numpy as np
 
 from .config import TaskConfig
 from .task import FallRecoveryTask
+from .terrain import spawn_type_of
 
 FPS = 25   # every second policy step (50 Hz)
 
@@ -46,7 +47,7 @@ def episode_frames(checkpoint, backend, pose, robot="wheeled_biped", terrain="fl
         robot = task_cfg.robot
         cfg = dataclasses.replace(
             eval_config(task_cfg, backend, terrain, 1, seed, pose=pose, standing=task_cfg.standing_reset,
-                        spawn_type=None if terrain == "mixed" else terrain),
+                        spawn_type=spawn_type_of(terrain)),
             episode_s=max(seconds, 1.0) + 1)
         if assist_scale is not None:
             cfg = with_fixed_assist(cfg, assist_scale)

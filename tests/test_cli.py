@@ -14,6 +14,8 @@ def cli(*args, timeout=300):
     (["bench-sim", "--robot", "atlas"], "valid choices: wheeled_biped, g1_23dof"),
     (["bench-sim", "--backend", "mujocoo"], "valid choices: mujoco, pybullet"),
     (["train", "--terrain", "lava"], "valid choices: flat, slope, steps, discrete, rough, mixed"),
+    (["eval", "--checkpoint", "x.pt", "--terrain", "flat+lava"], "or distinct types joined by '+'"),
+    (["eval", "--checkpoint", "x.pt", "--restitution-combine", "max"], "valid choices: average, robot"),
     (["train", "--force-schedule", "linear"], "valid choices: time, adaptive"),
     (["train", "--adapt-band", "0.6,0.2"], "valid: LOW,HIGH with 0 <= LOW <= HIGH <= 1"),
     (["train", "--update-precision", "fp16"], "valid choices: float32, bfloat16"),

@@ -58,6 +58,29 @@ def test_pybullet_bad_urdf(biped, tmp_path):
         backends.make("pybullet", spec, "flat", 1, num_workers=1)
 
 
+def test_restitution_bounce_under_the_papers_rule(biped):
+    """Restitution is where the two contact models differ most: PyBullet applies e as a real
+    coefficient of restitution (its product with the 1.0 ground), MuJoCo only as the contact's
+    damping ratio (soft contact, no rebound velocity). A lying robot dropped from 0.55 m above its
+    rest height regains (measured) MuJoCo 2 / 2.5 / 5 cm at e = 0.15 / 0.5 / 1.0, PyBullet 4 / 12 /
+    27 cm: close at 0.15 (the lowest contact value of the paper's rule, e / 2), higher at its
+    highest, 0.5, and at the robot-only rule's e = 1.0 PyBullet is still bouncing (~9 cm) 1 to 2 s
+    after the drop. Tolerances: 3 cm where the models agree, bounds elsewhere."""
+    from ftsr_bench.consistency import drop_rebound
+    reb, late = {}, {}
+    for name in ("mujoco", "pybullet"):
+        kw = {"num_workers": 1} if name == "pybullet" else {}
+        be = backends.make(name, biped, "flat", 3, **kw)
+        try:
+            reb[name], late[name] = drop_rebound(be, biped, [0.15, 0.5, 1.0])
+        finally:
+            be.close()
+    assert np.all(reb["mujoco"] < 0.08) and np.all(late["mujoco"] < 0.01), (reb, late)
+    assert abs(reb["pybullet"][0] - reb["mujoco"][0]) < 0.03, reb
+    assert reb["pybullet"][1] < 0.2 and late["pybullet"][1] < 0.02, (reb, late)
+    assert late["pybullet"][2] > 0.04, late
+
+
 @pytest.mark.parametrize("name", ["mujoco", "pybullet"])
 def test_randomized_friction_is_the_contact_friction(biped, name):
     """Both backends apply the friction they are given to the robot-ground contact (whatever

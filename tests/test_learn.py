@@ -187,3 +187,24 @@ def test_config_validation():
     with pytest.raises(ValueError, match="network"):
         PPOConfig(network="huge")
     assert standardize(torch.tensor([1.0, 3.0])).tolist() == pytest.approx([-0.7071, 0.7071], abs=1e-3)
+
+
+def test_checkpoints_from_before_the_contact_rules_load_as_trained(tmp_path, monkeypatch):
+    """Checkpoints written before `friction_combine` / `restitution_combine` existed were trained
+    with the robot's coefficients applied as is: they load as "robot"; newer ones keep theirs."""
+    env, a = _small_learner()
+    from ftsr_bench.train import save_checkpoint
+    new = tmp_path / "new.pt"
+    save_checkpoint(a, baselines.get("ftsr"), env.cfg, a.cfg, new)
+    assert checkpoint.load(new)[1].restitution_combine == "average"
+    plain = checkpoint._plain
+    def plain_without_rules(c):
+        d = plain(c)
+        if isinstance(d, dict):
+            d = {k: v for k, v in d.items() if k not in ("friction_combine", "restitution_combine")}
+        return d
+    monkeypatch.setattr(checkpoint, "_plain", plain_without_rules)
+    old = tmp_path / "old.pt"
+    save_checkpoint(a, baselines.get("ftsr"), env.cfg, a.cfg, old)
+    cfg = checkpoint.load(old)[1]
+    assert (cfg.friction_combine, cfg.restitution_combine) == ("robot", "robot")

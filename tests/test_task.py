@@ -192,3 +192,22 @@ def test_dr_friction_follows_the_papers_combine_rule():
     assert seen["robot"].min() < 0.3 and seen["robot"].max() > 1.5
     with pytest.raises(ValueError, match="friction_combine"):
         TaskConfig(friction_combine="max")
+
+
+def test_dr_restitution_follows_the_papers_combine_rule():
+    """The DR table's robot restitution e ~ U(0.3, 1.0) reaches the contact as e / 2 (PhysX's
+    average against legged_gym's ground restitution 0) by default, as e with "robot". MuJoCo
+    maps it onto the contact damping ratio (1 - 0.5 (clip(e, 0.3, 1) - 0.3) / 0.7)."""
+    from ftsr_bench.task import contact_restitution
+    assert np.allclose(contact_restitution([0.3, 1.0]), [0.15, 0.5])
+    assert np.allclose(contact_restitution([0.3, 1.0], "robot"), [0.3, 1.0])
+    seen = {}
+    for rule in ("average", "robot"):
+        task = FallRecoveryTask(TaskConfig(num_envs=64, restitution_combine=rule))
+        seen[rule] = task.backend.batch.expanded("geom_solref")[:, task.backend.robot_geoms[0], 1]
+        task.backend.close()
+    # average: e / 2 <= 0.5 -> damping ratio >= 1 - 0.5 * 0.2 / 0.7; robot: down to ~0.5
+    assert seen["average"].min() >= 1 - 0.5 * 0.2 / 0.7 - 1e-9 and seen["average"].max() <= 1.0
+    assert seen["robot"].min() < 0.6
+    with pytest.raises(ValueError, match="restitution_combine"):
+        TaskConfig(restitution_combine="max")

@@ -72,3 +72,19 @@ def test_bad_terrain_name():
     with pytest.raises(ValueError, match="out of range"):
         Terrain.make("flat", levels=0)
     assert T.TERRAIN_NAMES[-1] == "mixed"
+
+
+def test_type_lists_build_those_columns_in_order():
+    """`flat+slope` is the flat and slope columns of `mixed` (same formulas), in that order:
+    half of the spawn tiles are slopes instead of a fifth."""
+    t = Terrain.make("flat+slope", levels=2, seed=3)
+    assert t.types == ("flat", "slope") and t.num_tiles == 4
+    assert t.tile_types() == ("flat", "flat", "slope", "slope")
+    ref = Terrain.make("slope", levels=2, seed=3)
+    n_tile = int(round(t.tile_size / t.resolution))
+    assert np.array_equal(t.heights[n_tile:], ref.heights)
+    assert not np.any(t.heights[:n_tile])
+    assert T.spawn_type_of("flat+slope") is None and T.spawn_type_of("slope") == "slope"
+    for bad in ("flat+lava", "flat+flat", "", "flat+"):
+        with pytest.raises(ValueError, match="joined by '\\+'"):
+            Terrain.make(bad)
