@@ -104,7 +104,8 @@ def _as_slice(idx):
 class MujocoBackend:
     name = "mujoco"
 
-    def __init__(self, robot_spec, terrain, num_envs, seed=0, nthread=0):
+    def __init__(self, robot_spec, terrain, num_envs, seed=0, nthread=0, env_tiles=None):
+        # env_tiles (where each env spawns) is unused: all envs share one compiled heightfield
         self.spec, self.terrain, self.num_envs = robot_spec, terrain, num_envs
         self.model = build_spec(robot_spec, terrain).compile()
         self.batch = mjb.Batch(self.model, num_envs, nthread=nthread, persistent=True)

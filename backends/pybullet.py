@@ -294,12 +294,20 @@ def _recv(conn, proc):
 class PybulletBackend:
     name = "pybullet"
 
-    def __init__(self, robot_spec, terrain, num_envs, seed=0, num_workers=None):
+    def __init__(self, robot_spec, terrain, num_envs, seed=0, num_workers=None, env_tiles=None):
+        """env_tiles: the tile each env lives on (default: the terrain's default spawn layout);
+        each worker loads only those tiles' heightfield patches."""
         if not os.path.isfile(robot_spec.urdf_path):
             raise ValueError(f"URDF {robot_spec.urdf_path!r} does not exist")
         self.spec, self.terrain, self.num_envs = robot_spec, terrain, num_envs
         self.num_workers = max(1, min(num_workers or os.cpu_count() or 1, num_envs))
-        spawn, tiles = terrain.spawn_points(num_envs)
+        if env_tiles is None:
+            spawn, tiles = terrain.spawn_points(num_envs)
+        else:
+            tiles = np.asarray(env_tiles, dtype=np.int64)
+            if tiles.shape != (num_envs,) or tiles.min() < 0 or tiles.max() >= terrain.num_tiles:
+                raise ValueError(f"env_tiles must be {num_envs} tile indices in 0..{terrain.num_tiles - 1}")
+            spawn = terrain.tile_centres()[tiles]
         self.tile_of_env = tiles
         self.split = np.array_split(np.arange(num_envs), self.num_workers)
         ctx = mp.get_context("spawn")

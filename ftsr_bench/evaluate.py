@@ -116,7 +116,7 @@ def evaluate(ac, task_cfg: TaskConfig, backend, terrain, episodes, seed, pose=No
     """Runs `episodes` episodes of 10 s; returns the summary dict (public JSON keys).
     standing=True evaluates balance from standing resets instead of recovery (warm starts);
     assist_scale (diagnostics only) replays with force guidance at that fixed s."""
-    per_env_all = []
+    per_env_all, levels = [], []
     remaining, round_ = episodes, 0
     spawn_type = spawn_type_of(terrain)
     while remaining > 0:
@@ -131,6 +131,7 @@ def evaluate(ac, task_cfg: TaskConfig, backend, terrain, episodes, seed, pose=No
         run_policy(ac, task, task.max_steps, as_teacher=as_teacher, metrics=m)
         task.backend.close()
         per_env_all.append(m.result())
+        levels.append(task.tile % task.terrain.levels)   # difficulty level of each env's tile
         remaining -= n
         round_ += 1
     per_env = {k: np.concatenate([r[k] for r in per_env_all]) for k in per_env_all[0]}
@@ -140,6 +141,10 @@ def evaluate(ac, task_cfg: TaskConfig, backend, terrain, episodes, seed, pose=No
         idx = np.concatenate([np.arange(len(r["success"])) for r in per_env_all])
         out["per_pose_success"] = {p: float(100 * per_env["success"][idx % 4 == i].mean())
                                    for i, p in enumerate(POSES) if np.any(idx % 4 == i)}
+    if terrain != "flat":
+        lv = np.concatenate(levels)
+        out["per_level_success"] = {str(int(k) + 1): float(100 * per_env["success"][lv == k].mean())
+                                    for k in np.unique(lv)}
     out.update({"backend": backend, "terrain": terrain, "seed": seed, "command": command,
                 "randomized": randomize, "friction_combine": friction_combine,
                 "restitution_combine": restitution_combine,

@@ -93,7 +93,12 @@ class FallRecoveryTask:
         self.spec = robots.get(cfg.robot)
         self.terrain = Terrain.make(cfg.terrain, levels=cfg.terrain_levels, seed=cfg.seed)
         n = self.num_envs = cfg.num_envs
-        self.backend = backend or backends.make(cfg.backend, self.spec, self.terrain, n, cfg.seed)
+        # evaluation cycles the poses over the env index: blocks of four envs per tile cross
+        # every pose with every tile (terrain level) instead of tying pose k to tiles k mod 4
+        self.spawn, self.tile = self.terrain.spawn_points(n, cfg.spawn_type,
+                                                          block=len(POSES) if cfg.balanced_poses else 1)
+        self.backend = backend or backends.make(cfg.backend, self.spec, self.terrain, n, cfg.seed,
+                                                env_tiles=self.tile)
         self.rng = np.random.default_rng(cfg.seed)
         sp = self.spec
         self.J = sp.num_joints
@@ -108,7 +113,6 @@ class FallRecoveryTask:
         self.right_idx = np.array([sp.joint_names.index(sp.joint_names[i].replace("left_", "right_")) for i in left])
         self.mirror = np.array([-1.0 if ("roll" in sp.joint_names[i] or "yaw" in sp.joint_names[i]
                                           or sp.joint_names[i] == "left_hip_joint") else 1.0 for i in left])
-        self.spawn, self.tile = self.terrain.spawn_points(n, cfg.spawn_type)
         self.is_student = np.zeros(n, dtype=bool)
         n_student = int(round(cfg.student_fraction * n))
         if n_student:

@@ -117,15 +117,20 @@ class Terrain:
     def tile_types(self) -> tuple[str, ...]:
         return tuple(t for t in self.types for _ in range(self.levels))
 
-    def spawn_points(self, num_envs: int, only_type: str | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Env i spawns at the centre of tile i mod num_tiles (of `only_type` if given).
+    def spawn_points(self, num_envs: int, only_type: str | None = None,
+                     block: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        """Env i spawns at the centre of tile (i // block) mod num_tiles (of `only_type` if
+        given): `block` consecutive envs share a tile (evaluation: the four poses cycle over the
+        env index, so block = 4 puts every pose on every tile instead of pose k on tiles k, k + 4...).
         Returns (num_envs, 3) positions (z = ground height) and (num_envs,) tile indices."""
+        if not isinstance(block, int) or block < 1:
+            raise ValueError(f"spawn block {block!r} out of range; valid: an integer >= 1")
         tiles = np.arange(self.num_tiles)
         if only_type is not None:
             if only_type not in self.types:
                 raise ValueError(f"terrain type {only_type!r} not in this terrain; valid choices: {', '.join(self.types)}")
             tiles = tiles[np.array(self.tile_types()) == only_type]
-        idx = tiles[np.arange(num_envs) % len(tiles)]
+        idx = tiles[(np.arange(num_envs) // block) % len(tiles)]
         xy = self.tile_centres()[idx]
         z = self.height_at(xy[:, 0], xy[:, 1])
         return np.concatenate([xy, z[:, None]], 1), idx

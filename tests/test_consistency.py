@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import backends
+from ftsr_bench.config import TaskConfig
 from ftsr_bench.consistency import format_report, run_checks
 
 
@@ -107,3 +108,24 @@ def test_randomized_friction_is_the_contact_friction(biped, name):
         assert dx[0] > 0.2 and abs(dx[1]) < 0.02, dx
     finally:
         be.close()
+
+
+def test_pybullet_loads_the_tiles_the_task_spawns_on():
+    """PyBullet loads each env's own tile only; with the evaluation's spawn layout (blocks of
+    four envs per tile) every env still lies on ground it can touch (the lowest body point
+    rests on the local heightfield, not below it)."""
+    from ftsr_bench.evaluate import eval_config
+    from ftsr_bench.task import FallRecoveryTask
+    cfg = eval_config(TaskConfig(terrain="flat+slope"), "pybullet", "flat+slope", 16, 0)
+    task = FallRecoveryTask(cfg)
+    try:
+        assert task.backend.tile_of_env.tolist() == task.tile.tolist()
+        assert len(set(task.tile.tolist())) == 4
+        for _ in range(100):   # 2 s, zero action: lying on the ground
+            task.step(np.zeros((16, task.action_dim)))
+        st = task.backend.state()
+        ground = task.terrain.height_at(st.base_pos[:, 0], st.base_pos[:, 1])
+        gap = st.base_pos[:, 2] - ground
+        assert np.all(gap > 0.0) and np.all(gap < 0.4), gap
+    finally:
+        task.backend.close()

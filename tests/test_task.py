@@ -211,3 +211,16 @@ def test_dr_restitution_follows_the_papers_combine_rule():
     assert seen["robot"].min() < 0.6
     with pytest.raises(ValueError, match="restitution_combine"):
         TaskConfig(restitution_combine="max")
+
+
+def test_evaluation_crosses_every_pose_with_every_terrain_level():
+    """Evaluation cycles the poses over the env index; spawning blocks of four envs per tile
+    puts every pose on every slope level (before, pose k only ever met level k)."""
+    from ftsr_bench.evaluate import eval_config
+    cfg = eval_config(TaskConfig(terrain="slope"), "mujoco", "slope", 32, 0, spawn_type="slope")
+    task = FallRecoveryTask(cfg)
+    try:
+        pairs = set(zip(task.pose_idx.tolist(), task.tile.tolist()))
+        assert pairs == {(p, t) for p in range(4) for t in range(4)}
+    finally:
+        task.backend.close()
