@@ -92,9 +92,15 @@ class Logger:
         self.csv_path = out / "progress.csv"
         self.fields = None
         self.tb = None
+        tb_dir = out / "tb"
+        if not resume and tb_dir.is_dir():   # a fresh run into an old directory: fresh events too
+            for f in tb_dir.glob("events.out.tfevents.*"):
+                f.unlink()
         try:
             from torch.utils.tensorboard import SummaryWriter
-            self.tb = SummaryWriter(str(out / "tb"))
+            # a resume re-runs the iterations after its checkpoint: purge_step drops their
+            # old events, as _truncate drops their CSV rows
+            self.tb = SummaryWriter(str(tb_dir), purge_step=start_iteration + 1 if resume else None)
         except Exception:  # noqa: BLE001 - TensorBoard is optional at run time
             self.tb = None
         if self.csv_path.exists():
@@ -143,12 +149,15 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
     """reset_std (with init_from): start the policy's exploration std at this value instead of
     the source's (the std is a trained parameter; a lower one makes training rollouts closer to
     the deterministic policy that is evaluated)."""
+    out = Path(out)
+    last = out / "checkpoint_last.pt"
+    if resume and last.exists() and reset_std is not None:
+        raise ValueError(f"reset_std {reset_std} does not apply to a resume (it continues the saved std "
+                         f"of {last}); valid: --reset-std S with --init-from CKPT and no --resume")
     if reset_std is not None and not init_from:
         raise ValueError(f"reset_std {reset_std} needs init_from (a checkpoint to continue); valid: "
                          "--reset-std S together with --init-from CKPT")
-    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    last = out / "checkpoint_last.pt"
     if resume and last.exists():
         d, task_cfg, ppo_cfg = checkpoint.load(last)
     env, learner = build(method, task_cfg, ppo_cfg, seed)

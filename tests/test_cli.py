@@ -23,15 +23,21 @@ def cli(*args, timeout=300):
     (["train", "--num-envs", "0"], "out of range"),
     (["train", "--entropy-coef", "-0.1"], "out of range"),
     (["train", "--reset-std", "0.3", "--iterations", "1"], "needs init_from"),
+    (["train", "--reset-std", "0.3", "--resume", "--out", "{tmp}"], "does not apply to a resume"),
     (["eval", "--checkpoint", "x.pt", "--episodes", "-3"], "out of range"),
     (["render", "--pose", "upside", "--out", "x.webm"], "valid choices: front, back, left, right"),
     (["eval", "--checkpoint", "/nonexistent/ckpt.pt"], "does not exist"),
 ])
 def test_bad_input_one_line_exit_2(args, needle, tmp_path):
+    if "{tmp}" in args:   # a run directory to resume: the shipped checkpoint as its last one
+        import shutil
+        shutil.copy("checkpoints/ftsr_wheeled_biped.pt", tmp_path / "checkpoint_last.pt")
+        args = [a.replace("{tmp}", str(tmp_path)) for a in args]
     r = cli(*args)
     assert r.returncode == 2, r.stderr
     lines = [l for l in r.stderr.strip().splitlines() if l.strip()]
     assert len(lines) == 1 and needle in lines[0], r.stderr
+    assert not (tmp_path / "config.json").exists()   # nothing written
 
 
 def test_corrupt_checkpoint_exit_2(tmp_path):

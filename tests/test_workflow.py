@@ -150,8 +150,8 @@ def test_compare_on_a_local_ray_instance(tmp_path):
 
 
 def test_progress_csv_has_each_iteration_once_after_resume(tmp_path):
-    """A resume from the checkpoint of iteration 3 re-runs 4 and 5: their old rows go; a fresh
-    (non-resume) run into the same directory starts a new log."""
+    """A resume from the checkpoint of iteration 3 re-runs 4 and 5: their old CSV rows and
+    TensorBoard events go; a fresh (non-resume) run into the same directory starts a new log."""
     import csv
     from ftsr_bench.train import Logger
     log = Logger(tmp_path, resume=False)
@@ -163,8 +163,16 @@ def test_progress_csv_has_each_iteration_once_after_resume(tmp_path):
     log.close()
     rows = list(csv.DictReader(open(tmp_path / "progress.csv")))
     assert [int(r["iteration"]) for r in rows] == [1, 2, 3, 4] and rows[-1]["loss"] == "40.0"
+    # TensorBoard reads the same history: the resumed run's purge_step drops the old 4 and 5
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+    acc = EventAccumulator(str(tmp_path / "tb"))
+    acc.Reload()
+    assert [(e.step, e.value) for e in acc.Scalars("loss")] == [(1, 1.0), (2, 2.0), (3, 3.0), (4, 40.0)]
     log = Logger(tmp_path, resume=False)
     log.log(1, {"loss": 7.0})
     log.close()
     rows = list(csv.DictReader(open(tmp_path / "progress.csv")))
     assert [(r["iteration"], r["loss"]) for r in rows] == [("1", "7.0")]
+    acc = EventAccumulator(str(tmp_path / "tb"))
+    acc.Reload()
+    assert [(e.step, e.value) for e in acc.Scalars("loss")] == [(1, 7.0)]
