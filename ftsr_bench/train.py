@@ -45,6 +45,7 @@ class TrainOptions:
     friction_combine: str = "average"     # DR contact friction rule (TaskConfig.friction_combine)
     restitution_combine: str = "average"  # DR contact restitution rule (TaskConfig.restitution_combine)
     update_precision: str = "float32"
+    compile_update: bool = False          # torch.compile the PPO minibatch losses
     entropy_coef: float | None = None
     learning_rate: float | None = None    # initial value; the adaptive-KL rule moves it
 
@@ -77,7 +78,7 @@ def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
     # PD-driven joint accelerations made Table II's dof_acc term the largest of all
     # the CPU preset also shares one critic trunk between the reward and cost values
     ppo_kw = dict(network=o.network, device=o.device, init_std=0.5, shared_critic=o.network == "cpu",
-                  update_precision=o.update_precision)
+                  update_precision=o.update_precision, compile_update=o.compile_update)
     ppo_kw.update(method.learner)
     if o.entropy_coef is not None:
         ppo_kw.update(entropy_coef=o.entropy_coef)

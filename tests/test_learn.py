@@ -208,3 +208,31 @@ def test_checkpoints_from_before_the_contact_rules_load_as_trained(tmp_path, mon
     save_checkpoint(a, baselines.get("ftsr"), env.cfg, a.cfg, old)
     cfg = checkpoint.load(old)[1]
     assert (cfg.friction_combine, cfg.restitution_combine) == ("robot", "robot")
+
+
+def test_compiled_update_computes_the_same_losses_and_gradients():
+    """--compile-update runs the same minibatch math through torch.compile: on one collected
+    batch the losses and the gradient of every parameter match the eager ones (fp32, 1e-5)."""
+    env, a = _small_learner(compile_update=True)
+    try:
+        b = a.collect()
+        a.compute_advantages(b)
+        T, N = b["dones"].shape
+        flat = lambda x: x.reshape(T * N, *x.shape[2:])  # noqa: E731
+        o = {k: v for k, v in a.policy.prepare({k: flat(v) for k, v in b["obs"].items()}).items()
+             if k != "history"}
+        args = [flat(b[k]) for k in ("actions", "logp", "mean", "std", "advantages", "values", "returns")]
+        out = {}
+        for name, fn in (("eager", a.minibatch_losses), ("compiled", a._losses)):
+            a.optimizer.zero_grad(set_to_none=True)
+            surrogate, value_loss, entropy, kl = fn(o, *args)
+            (surrogate + value_loss - 0.01 * entropy).backward()
+            out[name] = ([float(x.detach()) for x in (surrogate, value_loss, entropy, kl)],
+                         [p.grad.clone() for p in a.rl_params if p.grad is not None])
+        assert a._losses is not a.minibatch_losses
+        assert np.allclose(out["eager"][0], out["compiled"][0], rtol=1e-5, atol=1e-6), out
+        assert len(out["eager"][1]) == len(out["compiled"][1]) > 0
+        for g1, g2 in zip(out["eager"][1], out["compiled"][1]):
+            assert torch.allclose(g1, g2, rtol=1e-4, atol=1e-6)
+    finally:
+        env.close()

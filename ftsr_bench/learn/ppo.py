@@ -83,6 +83,9 @@ class PPO:
         self.rl_params = [p for p in self.policy.parameters() if id(p) not in sid]
         self.optimizer = torch.optim.Adam(self.rl_params, lr=cfg.learning_rate)
         self.student_optimizer = torch.optim.Adam(student, lr=cfg.student_lr) if student else None
+        # torch.compile fuses the minibatch's forward/backward (elementwise ops around the
+        # matmuls); the first minibatch pays the compilation
+        self._losses = torch.compile(self.minibatch_losses) if cfg.compile_update else self.minibatch_losses
         self.lr = cfg.learning_rate
         self.iteration = 0
         self.total_steps = 0
@@ -232,15 +235,10 @@ class PPO:
                 # env-group flag travels with its row; the history only feeds E_s, whose
                 # latent is already in `prepared` (and `update_student` takes the full batch)
                 o = {k: v[idx] for k, v in prepared.items() if k != "history"}
-                with self._autocast():
-                    mean, std, values = self.policy(o)
-                mean, values = mean.float(), values.float()
-                # diagonal Gaussian log-density and entropy, written out (no Distribution objects)
-                logp = gaussian_logp(actions[idx], mean, std)
-                entropy = (0.5 + HALF_LOG_2PI + torch.log(std)).sum(-1).mean()
-                with torch.no_grad():   # closed-form KL(old || new) of diagonal Gaussians
-                    om, os_ = old_mean[idx], old_std[idx]
-                    kl = (torch.log(std / os_) + (os_ ** 2 + (om - mean) ** 2) / (2 * std ** 2) - 0.5).sum(-1).mean()
+                surrogate, value_loss, entropy, kl = self._losses(
+                    o, actions[idx], old_logp[idx], old_mean[idx], old_std[idx], adv[idx],
+                    old_values[idx], returns[idx])
+                with torch.no_grad():
                     if cfg.adaptive_lr:
                         if kl > 2 * cfg.desired_kl:
                             self.lr = max(cfg.lr_min, self.lr / 1.5)
@@ -248,12 +246,6 @@ class PPO:
                             self.lr = min(cfg.lr_max, self.lr * 1.5)
                         for g in self.optimizer.param_groups:
                             g["lr"] = self.lr
-                ratio = torch.exp(logp - old_logp[idx])
-                a = adv[idx]
-                surrogate = -torch.min(ratio * a, torch.clamp(ratio, 1 - cfg.clip, 1 + cfg.clip) * a).mean()
-                ov, ret = old_values[idx], returns[idx]
-                v_clip = ov + torch.clamp(values - ov, -cfg.clip, cfg.clip)
-                value_loss = torch.max((values - ret) ** 2, (v_clip - ret) ** 2).mean(0).sum()
                 loss = surrogate + cfg.value_coef * value_loss - cfg.entropy_coef * entropy
                 self.optimizer.zero_grad(set_to_none=True)
                 loss.backward()
@@ -270,6 +262,24 @@ class PPO:
         stats["learning_rate"] = self.lr
         stats["policy_std"] = float(self.policy.std().mean().detach())
         return stats
+
+    def minibatch_losses(self, o, actions, old_logp, old_mean, old_std, adv, old_values, returns):
+        """-> surrogate, value loss (summed over critics), entropy, KL(old || new) of one minibatch."""
+        cfg = self.cfg
+        with self._autocast():
+            mean, std, values = self.policy(o)
+        mean, values = mean.float(), values.float()
+        # diagonal Gaussian log-density and entropy, written out (no Distribution objects)
+        logp = gaussian_logp(actions, mean, std)
+        entropy = (0.5 + HALF_LOG_2PI + torch.log(std)).sum(-1).mean()
+        with torch.no_grad():   # closed-form KL(old || new) of diagonal Gaussians
+            kl = (torch.log(std / old_std) + (old_std ** 2 + (old_mean - mean) ** 2) / (2 * std ** 2)
+                  - 0.5).sum(-1).mean()
+        ratio = torch.exp(logp - old_logp)
+        surrogate = -torch.min(ratio * adv, torch.clamp(ratio, 1 - cfg.clip, 1 + cfg.clip) * adv).mean()
+        v_clip = old_values + torch.clamp(values - old_values, -cfg.clip, cfg.clip)
+        value_loss = torch.max((values - returns) ** 2, (v_clip - returns) ** 2).mean(0).sum()
+        return surrogate, value_loss, entropy, kl
 
     def _autocast(self):
         if self.cfg.update_precision == "bfloat16":
