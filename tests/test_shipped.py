@@ -1,20 +1,30 @@
 """The shipped checkpoints: weights-only, loadable, and doing what the README says."""
 from pathlib import Path
 
+import pytest
+
 from ftsr_bench import checkpoint
 from ftsr_bench.evaluate import evaluate_checkpoint
 
 ROOT = Path(__file__).resolve().parent.parent
+SHIPPED = ROOT / "checkpoints" / "ftsr_wheeled_biped.pt"
 
 
 def test_shipped_ftsr_gets_up_unassisted():
-    """README: ~94 % of 200 episodes (flat, MuJoCo, seed 777, the paper's friction rule). 32
+    """README: 96.5 % of 200 episodes (flat, MuJoCo, seed 777, the paper's contact rules). 32
     episodes on another seed must clear a floor well below that (binomial spread at n = 32 and
-    p = 0.9 is about +-5 %)."""
-    path = ROOT / "checkpoints" / "ftsr_wheeled_biped.pt"
-    d, task_cfg, _ = checkpoint.load(path)
+    p = 0.95 is about +-4 %)."""
+    d, task_cfg, _ = checkpoint.load(SHIPPED)
     assert "optimizer" not in d["state"] and task_cfg.robot == "wheeled_biped"   # weights and config only
-    r = evaluate_checkpoint(path, "mujoco", "flat", episodes=32, seed=4242, num_envs=32)
+    r = evaluate_checkpoint(SHIPPED, "mujoco", "flat", episodes=32, seed=4242, num_envs=32)
     assert r["method"] == "ftsr" and r["episodes"] == 32
-    assert r["success_rate"] >= 75.0, r
+    assert r["success_rate"] >= 80.0, r
     assert all(v >= 50.0 for v in r["per_pose_success"].values()), r   # every pose, not a favourite
+
+
+@pytest.mark.parametrize("backend,terrain", [("mujoco", "slope"), ("pybullet", "flat")])
+def test_shipped_ftsr_on_slopes_and_in_the_other_simulator(backend, terrain):
+    """README: 87.5 % on slopes (MuJoCo) and 85.0 % in PyBullet (trained in MuJoCo only), 200
+    episodes, seed 777. 32 episodes on another seed: floors of 65 %, ~3 binomial sigmas below."""
+    r = evaluate_checkpoint(SHIPPED, backend, terrain, episodes=32, seed=4242, num_envs=32)
+    assert r["success_rate"] >= 65.0, r
