@@ -114,7 +114,7 @@ def build_parser():
     t.add_argument("--update-precision", type=_choice("update-precision", UPDATE_PRECISIONS),
                    default="float32", help="matmul precision of the PPO update (bfloat16: faster on AVX512-BF16 CPUs)")
     t.add_argument("--compile-update", action="store_true",
-                   help="torch.compile the PPO minibatch losses (needs a C++ compiler; ~1 min to compile)")
+                   help="torch.compile the PPO minibatch losses (needs a C++ compiler; ~12-20 s to compile once)")
     t.add_argument("--entropy-coef", type=_range("entropy-coef", 0.0, 1.0, float), default=None,
                    help="entropy bonus weight (default: the method preset's, 0.01)")
     t.add_argument("--learning-rate", type=_range("learning-rate", 1e-7, 1.0, float), default=None,

@@ -10,9 +10,9 @@ from .force import ForceCurriculumConfig, ForceGuidanceConfig
 from .terrain import TERRAIN_NAMES, terrain_types
 
 POSES = ("front", "back", "left", "right")
-FRICTION_COMBINE = ("average", "robot")
+CONTACT_COMBINE = ("average", "robot")   # how a DR sample of the robot's reaches the contact
+FRICTION_COMBINE = RESTITUTION_COMBINE = CONTACT_COMBINE
 GROUND_FRICTION = 1.0   # legged_gym's terrain static friction (the paper's IsaacGym setup)
-RESTITUTION_COMBINE = ("average", "robot")
 GROUND_RESTITUTION = 0.0   # legged_gym's terrain restitution
 ASSIST_MODES = ("guidance", "curriculum", "none")
 

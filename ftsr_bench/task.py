@@ -68,21 +68,25 @@ _GRID = tuple(g.ravel()[None] for g in np.meshgrid(GRID_X, GRID_Y, indexing="ij"
 _DR = DomainRandomization()   # the paper's DR table
 
 
+def _combine_with_ground(robot_value, ground_value, combine):
+    """The contact coefficient for a DR sample of the robot's: "average" = PhysX's default
+    combine mode in the paper's IsaacGym, (robot + ground) / 2; "robot" = the sample as is."""
+    v = np.asarray(robot_value, dtype=float)
+    return (v + ground_value) / 2.0 if combine == "average" else v
+
+
 def contact_friction(robot_mu, combine="average"):
-    """Contact friction coefficient for the DR table's robot friction (both backends apply the
-    coefficient they are given to the robot-ground contact: MuJoCo's max rule against a 0.1
-    terrain, PyBullet's product with a 1.0 ground). "average": PhysX's default rule in the
-    paper's IsaacGym, (mu + 1.0) / 2 against legged_gym's ground friction; "robot": mu."""
-    mu = np.asarray(robot_mu, dtype=float)
-    return (mu + GROUND_FRICTION) / 2.0 if combine == "average" else mu
+    """Contact friction for the DR table's robot friction (both backends apply the coefficient
+    they are given to the robot-ground contact: MuJoCo's max rule against a 0.1 terrain,
+    PyBullet's product with a 1.0 ground); the paper's ground friction is legged_gym's 1.0."""
+    return _combine_with_ground(robot_mu, GROUND_FRICTION, combine)
 
 
 def contact_restitution(robot_e, combine="average"):
     """Contact restitution for the DR table's robot restitution (PyBullet multiplies it with a
-    1.0 ground, i.e. applies it as is; MuJoCo maps it onto the contact damping ratio).
-    "average": PhysX's default rule, (e + 0.0) / 2 against legged_gym's ground; "robot": e."""
-    e = np.asarray(robot_e, dtype=float)
-    return (e + GROUND_RESTITUTION) / 2.0 if combine == "average" else e
+    1.0 ground, i.e. applies it as is; MuJoCo maps it onto the contact damping ratio); the
+    paper's ground restitution is legged_gym's 0.0."""
+    return _combine_with_ground(robot_e, GROUND_RESTITUTION, combine)
 
 
 class FallRecoveryTask:

@@ -56,10 +56,6 @@ def spawn_type_of(name: str) -> str | None:
     return types[0] if len(types) == 1 else None
 
 
-def _check_name(name: str) -> None:
-    terrain_types(name)
-
-
 @dataclass
 class Terrain:
     """A tiled heightfield. Build with `Terrain.make(name, ...)`."""
@@ -75,14 +71,13 @@ class Terrain:
     @classmethod
     def make(cls, name: str = "flat", levels: int = 4, tile_size: float = 8.0,
              resolution: float = 0.05, seed: int = 0) -> "Terrain":
-        _check_name(name)
+        types = terrain_types(name)   # validates the name first
         if not 1 <= levels <= 10:
             raise ValueError(f"terrain levels {levels} out of range; valid: 1..10")
         if not 2.0 <= tile_size <= 40.0:
             raise ValueError(f"tile_size {tile_size} out of range; valid: 2..40 m")
         if not 0.01 <= resolution <= 0.2:
             raise ValueError(f"resolution {resolution} out of range; valid: 0.01..0.2 m")
-        types = terrain_types(name)
         n_tile = int(round(tile_size / resolution))
         nx, ny = n_tile * len(types) + 1, n_tile * levels + 1
         heights = np.zeros((nx, ny))

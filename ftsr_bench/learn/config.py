@@ -52,7 +52,7 @@ class PPOConfig:
     # optimizer, losses and the log-probability ratio stay float32). The update is FLOP-bound
     # on a CPU; with AVX512-BF16 a bf16 matmul is ~2.7x faster here. Collection stays float32.
     update_precision: str = "float32"   # float32 | bfloat16
-    # torch.compile the minibatch losses (needs a C++ compiler; ~1 min of compilation at start)
+    # torch.compile the minibatch losses (needs a C++ compiler; ~12-20 s of compilation in the first update)
     compile_update: bool = False
 
     def __post_init__(self):

@@ -238,14 +238,13 @@ class PPO:
                 surrogate, value_loss, entropy, kl = self._losses(
                     o, actions[idx], old_logp[idx], old_mean[idx], old_std[idx], adv[idx],
                     old_values[idx], returns[idx])
-                with torch.no_grad():
-                    if cfg.adaptive_lr:
-                        if kl > 2 * cfg.desired_kl:
-                            self.lr = max(cfg.lr_min, self.lr / 1.5)
-                        elif kl < cfg.desired_kl / 2:
-                            self.lr = min(cfg.lr_max, self.lr * 1.5)
-                        for g in self.optimizer.param_groups:
-                            g["lr"] = self.lr
+                if cfg.adaptive_lr:   # kl carries no gradient (minibatch_losses)
+                    if kl > 2 * cfg.desired_kl:
+                        self.lr = max(cfg.lr_min, self.lr / 1.5)
+                    elif kl < cfg.desired_kl / 2:
+                        self.lr = min(cfg.lr_max, self.lr * 1.5)
+                    for g in self.optimizer.param_groups:
+                        g["lr"] = self.lr
                 loss = surrogate + cfg.value_coef * value_loss - cfg.entropy_coef * entropy
                 self.optimizer.zero_grad(set_to_none=True)
                 loss.backward()
