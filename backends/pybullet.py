@@ -29,10 +29,17 @@ TILE_MARGIN = 1.0  # m of heightfield loaded around each env's tile
 
 
 # -- quaternion helpers (w, x, y, z) -------------------------------------------------------
+def _cross(a, b):
+    """a x b over the last axis; np.cross costs ~16 us a call on small arrays, this ~3 us."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], -1)
+
+
 def _rot(q, v):
     w, u = q[..., :1], q[..., 1:]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
+    t = 2.0 * _cross(u, v)
+    return v + w * t + _cross(u, t)
 
 
 def _rot_inv(q, v):
@@ -43,8 +50,30 @@ def _to_pb(q):
     return [float(q[1]), float(q[2]), float(q[3]), float(q[0])]
 
 
-def _from_pb(q):
-    return np.array([q[3], q[0], q[1], q[2]])
+def _joint_array(reads):
+    """(n, J, 2) positions and velocities from per-world getJointStates results."""
+    return np.array([[(js[0], js[1]) for js in r] for r in reads], dtype=float)
+
+
+def _batch_state(worlds, joints):
+    """The RobotState fields of these worlds as (n, ...) arrays, in the project's conventions:
+    base link frame (PyBullet reports the inertial frame), (w, x, y, z) quaternions, body-frame
+    angular velocity. `joints`: their (n, J, 2) joint read-out, taken after the last substep."""
+    rows = [w.raw_state() for w in worlds]
+    n, nf = len(rows), len(worlds[0].foot_links)
+    col = lambda k: np.array([r[k] for r in rows], dtype=float)  # noqa: E731
+    com, qpb, v_com, ang_w = col(0), col(1), col(2), col(3)
+    quat = qpb[:, [3, 0, 1, 2]]
+    com_local = np.array([w.com_local for w in worlds])
+    pos = com - _rot(quat, com_local)
+    lin = v_com + _cross(ang_w, pos - com)
+    ang_body = _rot_inv(quat, ang_w)
+    torque = np.array([w.torque for w in worlds])
+    feet = col(4).reshape(n, nf, 3)
+    trunk = np.array([r[5] for r in rows], dtype=bool)
+    foot_pos = col(6).reshape(n, nf, 3)
+    return [pos, quat, lin, ang_body, joints[..., 0].copy(), joints[..., 1].copy(), torque, feet, trunk,
+            foot_pos]
 
 
 class _World:
@@ -95,11 +124,10 @@ class _World:
         self.com_local = np.array(c.getDynamicsInfo(r, -1)[3])  # base inertial frame in link frame
         self.total_mass = sum(c.getDynamicsInfo(r, l)[0] for l in self.all_links)
         self.torque = np.zeros(len(self.jidx))
-        self.force = np.zeros(3)
-        self.ext_torque = np.zeros(3)
         # the hot path calls the module functions with physicsClientId directly: the
         # bullet_client wrapper adds ~40 % to each call
-        cid = c._client
+        cid = self._cid = c._client
+        self.foot_index = {l: k for k, l in enumerate(self.foot_links)}
         import functools
         self._get_js = functools.partial(pb.getJointStates, r, self.jidx, physicsClientId=cid)
         self._set_tau = functools.partial(pb.setJointMotorControlArray, r, self.jidx, pb.TORQUE_CONTROL,
@@ -123,40 +151,38 @@ class _World:
             c.resetJointState(self.robot, j, float(q), float(qd))
         self.torque[:] = 0.0
 
-    def joint_states(self):
-        st = self._get_js()
-        return [s[0] for s in st], [s[1] for s in st]
+    def push(self, force, torque):
+        """The base wrench, at the CoM, world frame (PyBullet clears external forces after every
+        stepSimulation, so this is re-applied on every substep)."""
+        com, _ = self._base()
+        self._force(force, com, self.pb.WORLD_FRAME)
+        self._torque(torque, self.pb.WORLD_FRAME)
 
-    def apply(self, tau, force, torque):
-        self._set_tau(forces=tau)
-        if force is not None:
-            com, _ = self._base()
-            self._force(force, com, self.pb.WORLD_FRAME)
-            self._torque(torque, self.pb.WORLD_FRAME)
-        self._step()
-
-    def state(self):
-        c, r = self.c, self.robot
-        com, qpb = c.getBasePositionAndOrientation(r)
-        quat = _from_pb(qpb)
-        pos = np.array(com) - _rot(quat, self.com_local)
-        v_com, ang_w = (np.array(v) for v in c.getBaseVelocity(r))
-        lin = v_com + np.cross(ang_w, pos - np.array(com))
-        q, qd = (np.array(v) for v in self.joint_states())
-        feet = np.zeros((len(self.foot_links), 3))
-        foot_pos = np.zeros((len(self.foot_links), 3))
+    def raw_state(self):
+        """This world's engine read-out as plain Python values (no numpy: ~10 tiny-array calls
+        per world cost more than the physics step); `_batch_state` converts the frames."""
+        pb, cid, r = self.pb, self._cid, self.robot
+        com, qpb = pb.getBasePositionAndOrientation(r, physicsClientId=cid)
+        v_com, ang_w = pb.getBaseVelocity(r, physicsClientId=cid)
+        nf = len(self.foot_links)
+        feet = [0.0] * (3 * nf)
         trunk = False
-        for cp in c.getContactPoints(bodyA=r, bodyB=self.ground):
+        for cp in pb.getContactPoints(bodyA=r, bodyB=self.ground, physicsClientId=cid):
             link = cp[3]
             if link in self.trunk_links:
                 trunk = True
-            if link in self.foot_links:
-                k = self.foot_links.index(link)
-                # force of the ground (B) on the link (A): along contactNormalOnB
-                feet[k] += (cp[9] * np.array(cp[7]) + cp[10] * np.array(cp[11]) + cp[12] * np.array(cp[13]))
-        for k, l in enumerate(self.foot_links):
-            foot_pos[k] = c.getLinkState(r, l)[4]
-        return (pos, quat, lin, _rot_inv(quat, ang_w), q, qd, self.torque.copy(), feet, trunk, foot_pos)
+            k = self.foot_index.get(link)
+            if k is not None:
+                # force of the ground (B) on the link (A): normal along contactNormalOnB plus
+                # the two friction forces along their directions
+                fn, n, f1, d1, f2, d2 = cp[9], cp[7], cp[10], cp[11], cp[12], cp[13]
+                for a in range(3):
+                    feet[3 * k + a] += fn * n[a] + f1 * d1[a] + f2 * d2[a]
+        foot_pos = [ls[4] for ls in pb.getLinkStates(r, self.foot_links, physicsClientId=cid)]
+        return (com, qpb, v_com, ang_w, feet, trunk, foot_pos)
+
+    def state(self):
+        return [v[0] for v in _batch_state([self], _joint_array([self._get_js()]))]
 
     def randomize(self, p):
         c, r = self.c, self.robot
@@ -217,36 +243,46 @@ def _worker(conn, spec, patches, tiles):
         conn.send(("error", f"{type(e).__name__}: {e}"))
         return
     n = len(worlds)
+    # (n, J, 2) joint positions/velocities as of now: read once after each substep (while the
+    # world is hot in cache) and reused by the next substep's PD law and by "state"; dropped by
+    # whatever moves the joints outside `step` (reset, set_state, raw)
+    joints = None
+    set_tau, step, get_js = ([getattr(w, a) for w in worlds] for a in ("_set_tau", "_step", "_get_js"))
     while True:
         cmd, arg = conn.recv()
         try:
             if cmd == "step":
                 jt, wv, wrench, substeps = arg
                 act.set_targets(jt, wv)
-                q = np.empty((n, act.kp.shape[1]))
-                qd = np.empty_like(q)
                 if wrench is None:
                     has, wf, wt = [False] * n, None, None
                 else:
                     has = (np.any(wrench[0] != 0, 1) | np.any(wrench[1] != 0, 1)).tolist()
                     wf, wt = wrench[0].tolist(), wrench[1].tolist()
+                if joints is None:
+                    joints = _joint_array([get() for get in get_js])
                 for _ in range(substeps):
-                    for i, w in enumerate(worlds):
-                        q[i], qd[i] = w.joint_states()
-                    tau = actuate(act.q_target, act.v_target, q, qd, act.kp, act.kd, act.wheel_mask,
-                                  act.effort, act.vmax, act.strength)
-                    taus = tau.tolist()
-                    for i, w in enumerate(worlds):
-                        # a zero wrench needs no calls
-                        w.apply(taus[i], wf[i] if has[i] else None, wt[i] if has[i] else None)
+                    tau = actuate(act.q_target, act.v_target, joints[..., 0], joints[..., 1], act.kp, act.kd,
+                                  act.wheel_mask, act.effort, act.vmax, act.strength)
+                    # one pass per substep: torques, wrench (a zero one needs no calls), step,
+                    # joint read-out; bound functions, no per-world method frames (~3 us each)
+                    reads = []
+                    for i, t in enumerate(tau.tolist()):
+                        set_tau[i](forces=t)
+                        if has[i]:
+                            worlds[i].push(wf[i], wt[i])
+                        step[i]()
+                        reads.append(get_js[i]())
+                    joints = _joint_array(reads)
                 for i, w in enumerate(worlds):
                     w.torque[:] = tau[i]
                 conn.send(("ok", None))
             elif cmd == "state":
-                rows = [w.state() for w in worlds]
-                conn.send(("ok", [np.stack([r[k] for r in rows]) if k != 8 else np.array([r[8] for r in rows])
-                                  for k in range(10)]))
+                if joints is None:
+                    joints = _joint_array([get() for get in get_js])
+                conn.send(("ok", _batch_state(worlds, joints)))
             elif cmd == "reset":
+                joints = None
                 for i, args in arg:
                     worlds[i].reset(*args)
                 conn.send(("ok", None))
@@ -257,6 +293,7 @@ def _worker(conn, spec, patches, tiles):
                 act.randomize(np.asarray(ids, dtype=np.int64), params)
                 conn.send(("ok", None))
             elif cmd == "raw":
+                joints = None
                 for _ in range(arg):
                     for w in worlds:
                         w._step()
@@ -269,6 +306,7 @@ def _worker(conn, spec, patches, tiles):
             elif cmd == "get_state":
                 conn.send(("ok", ([w.get_state() for w in worlds], act.torque.copy())))
             elif cmd == "set_state":
+                joints = None
                 for w, sid in zip(worlds, arg):
                     w.set_state(sid)
                 conn.send(("ok", None))
@@ -278,6 +316,7 @@ def _worker(conn, spec, patches, tiles):
                 conn.send(("ok", None))
                 return
         except Exception as e:  # noqa: BLE001
+            joints = None
             conn.send(("error", f"{type(e).__name__}: {e}"))
 
 

@@ -50,6 +50,40 @@ def test_pybullet_backend_protocol(biped):
         be.close()
 
 
+def test_pybullet_joint_readout_is_never_stale(biped):
+    """The worker reads the joints once per substep, after stepping, and reuses that read for
+    the next PD torque and for state(): a reset or a snapshot restore must drop it."""
+    n = 2
+    be = backends.make("pybullet", biped, "flat", n, num_workers=1)
+    try:
+        pos, _ = be.terrain.spawn_points(n)
+        quat = np.tile([1.0, 0, 0, 0], (n, 1))
+        q0 = np.tile(biped.default_joint_pos, (n, 1))
+        be.reset(np.arange(n), pos + [0, 0, 0.3], quat, q0)
+        hold = (q0, np.zeros((n, 2)))
+        for _ in range(20):
+            be.step(*hold)
+        snap = be.get_state()
+        for _ in range(10):
+            be.step(*hold)
+        after = be.state()
+        # a reset moves the joints: state() shows the reset values, not the last substep's read
+        bent = q0 + 0.3 * np.sign(np.arange(q0.shape[1]) % 2 - 0.5)
+        be.reset([1], pos[1:] + [0, 0, 0.3], quat[1:], bent[1:])
+        st = be.state()
+        assert np.allclose(st.joint_pos[1], bent[1], atol=1e-9)
+        assert np.allclose(st.joint_vel[1], 0.0, atol=1e-9)
+        # a restored snapshot replays the same 10 steps exactly (the PD law sees restored joints)
+        be.set_state(snap)
+        for _ in range(10):
+            be.step(*hold)
+        again = be.state()
+        assert np.array_equal(again.joint_pos, after.joint_pos)
+        assert np.array_equal(again.base_pos, after.base_pos)
+    finally:
+        be.close()
+
+
 def test_pybullet_bad_urdf(biped, tmp_path):
     import dataclasses
     bad = tmp_path / "broken.urdf"
