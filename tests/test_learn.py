@@ -236,3 +236,30 @@ def test_compiled_update_computes_the_same_losses_and_gradients():
             assert torch.allclose(g1, g2, rtol=1e-4, atol=1e-6)
     finally:
         env.close()
+
+
+def test_no_teacher_student_starts_from_a_teacher_student_checkpoint():
+    """The ablation continues the shared FTSR checkpoint: the latent columns of the first layers
+    go and their mean contribution moves into the biases, so for any proprioception o the new
+    actor gives what the source gave with z = E[z] (E over the env's teacher observations)."""
+    _, src = _small_learner("ftsr")
+    with torch.no_grad():   # a trained-looking source: non-trivial normalizers and weights
+        for p in src.policy.parameters():
+            p.add_(0.1 * torch.randn_like(p))
+        src.policy.norm["teacher"].mean.normal_()
+    _, dst = _small_learner("no_teacher_student")
+    assert not dst.policy.ts and src.policy.ts
+    dst.load_state_dict(src.state_dict(), weights_only_policy=True)
+    assert not any(k.startswith(("actor.", "critic")) for k in dst.warm_start_missing), dst.warm_start_missing
+    with torch.no_grad():
+        n = src.policy.norm
+        z_mean = src.policy.teacher_encoder(n["teacher"](dst.obs["teacher"])).mean(0)
+        assert z_mean.abs().max() > 1e-3
+        o = n["policy"](torch.randn(16, src.dims["policy"]))
+        z = z_mean.expand(16, -1)
+        assert torch.allclose(dst.policy.actor(o), src.policy.actor(torch.cat([z, o], -1)), atol=1e-5)
+        c = n["critic"](torch.randn(16, src.dims["critic"]))
+        heads = lambda ac: [ac.critic] if ac.shared_critic else list(ac.critics)  # noqa: E731
+        assert len(heads(dst.policy)) == len(heads(src.policy))
+        for a, b in zip(heads(dst.policy), heads(src.policy)):
+            assert torch.allclose(a(torch.cat([c, o], -1)), b(torch.cat([z, c, o], -1)), atol=1e-5)

@@ -41,6 +41,22 @@ class Normalizer(nn.Module):
         return torch.clamp((x - self.mean) / torch.sqrt(self.var + self.eps), -self.clip, self.clip)
 
 
+def drop_latent_inputs(state: dict, latent_dim: int, z_mean: torch.Tensor) -> dict:
+    """The weights of a teacher-student ActorCritic for the same network without the latent
+    (`no_teacher_student`), so that the ablation can start from the same checkpoint: the first
+    layer of the actor and of each critic loses its z columns (z comes first in their inputs)
+    and takes their mean contribution W_z E[z] into its bias, so each unit starts from the
+    input it saw on average. The encoders are left out."""
+    out = {k: v for k, v in state.items() if not k.startswith(("teacher_encoder.", "student_encoder."))}
+    firsts = [k[:-len(".weight")] for k in state
+              if k.endswith(".0.weight") and k.startswith(("actor.", "critic.", "critics."))]
+    for f in firsts:
+        w, b = state[f + ".weight"], state[f + ".bias"]
+        out[f + ".weight"] = w[:, latent_dim:].clone()
+        out[f + ".bias"] = b + w[:, :latent_dim] @ z_mean.to(w.dtype)
+    return out
+
+
 class ActorCritic(nn.Module):
     """Actor on [z, o_t]; critics on [z detached, s_t, o_t]; z from the teacher encoder E_t
     (x_t) for teacher envs and the student encoder E_s (history) for student envs, routed by

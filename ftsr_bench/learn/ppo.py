@@ -23,7 +23,7 @@ import numpy as np
 import torch
 
 from .config import NETWORK_PRESETS, PPOConfig
-from .networks import ActorCritic
+from .networks import ActorCritic, Normalizer, drop_latent_inputs, mlp
 
 
 HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
@@ -347,12 +347,31 @@ class PPO:
                 "lr": self.lr, "iteration": self.iteration, "total_steps": self.total_steps,
                 "ppo_config": asdict(self.cfg), "torch_rng": torch.get_rng_state()}
 
+    @torch.no_grad()
+    def _source_latent_mean(self, d):
+        """E[z] of a teacher-student source over this env's current teacher observations."""
+        src, cfg = d["policy"], d["ppo_config"]
+        if "teacher" not in self.obs:
+            return torch.zeros(int(cfg["latent_dim"]))
+        enc = mlp(self.dims["teacher"], NETWORK_PRESETS[cfg["network"]][1], int(cfg["latent_dim"]))
+        enc.load_state_dict({k[len("teacher_encoder."):]: v for k, v in src.items()
+                             if k.startswith("teacher_encoder.")})
+        x = self.obs["teacher"].cpu()
+        if "norm.teacher.mean" in src:
+            norm = Normalizer(self.dims["teacher"])
+            norm.load_state_dict({k[len("norm.teacher."):]: v for k, v in src.items() if k.startswith("norm.teacher.")})
+            x = norm(x)
+        return enc(x).mean(0)
+
     def load_state_dict(self, d, weights_only_policy: bool = False):
         if weights_only_policy:
             # warm start: every matching tensor is taken; critics the source lacks (e.g. the
             # cost critics when starting from `walk_pretrain`) keep their fresh initialization
             own = self.policy.state_dict()
-            take = {k: v for k, v in d["policy"].items() if k in own and own[k].shape == v.shape}
+            src = d["policy"]
+            if not self.policy.ts and "teacher_encoder.0.weight" in src:
+                src = drop_latent_inputs(src, int(d["ppo_config"]["latent_dim"]), self._source_latent_mean(d))
+            take = {k: v for k, v in src.items() if k in own and own[k].shape == v.shape}
             own.update(take)
             self.policy.load_state_dict(own)
             self.warm_start_missing = sorted(set(own) - set(take))
