@@ -20,6 +20,18 @@ EVAL_FRICTION_COMBINE = "average"   # the paper's simulator's contact friction (
 EVAL_RESTITUTION_COMBINE = "average"   # and its contact restitution (TaskConfig.restitution_combine)
 
 
+def level_keys(terrain, tiles) -> np.ndarray:
+    """The per-level key of each env's tile: its level ("1" = easiest) when the tiles are all of
+    one type, "type/level" when they mix types (level 3 of slopes says nothing about level 3 of
+    steps)."""
+    tiles = np.asarray(tiles, dtype=np.int64)
+    types = np.array(terrain.tile_types())[tiles]
+    level = (tiles % terrain.levels + 1).astype(str)
+    if len(set(types.tolist())) == 1:
+        return level
+    return np.char.add(np.char.add(types, "/"), level)
+
+
 def policy_from_checkpoint(path):
     """-> (ActorCritic in eval mode, TaskConfig, PPOConfig, checkpoint dict)."""
     d, task_cfg, ppo_cfg = checkpoint.load(path)
@@ -116,7 +128,7 @@ def evaluate(ac, task_cfg: TaskConfig, backend, terrain, episodes, seed, pose=No
     """Runs `episodes` episodes of 10 s; returns the summary dict (public JSON keys).
     standing=True evaluates balance from standing resets instead of recovery (warm starts);
     assist_scale (diagnostics only) replays with force guidance at that fixed s."""
-    per_env_all, levels = [], []
+    per_env_all, env_tiles = [], []
     remaining, round_ = episodes, 0
     spawn_type = spawn_type_of(terrain)
     while remaining > 0:
@@ -131,7 +143,7 @@ def evaluate(ac, task_cfg: TaskConfig, backend, terrain, episodes, seed, pose=No
         run_policy(ac, task, task.max_steps, as_teacher=as_teacher, metrics=m)
         task.backend.close()
         per_env_all.append(m.result())
-        levels.append(task.tile % task.terrain.levels)   # difficulty level of each env's tile
+        env_tiles.append(task.tile)   # each env's tile: its type and difficulty level
         remaining -= n
         round_ += 1
     per_env = {k: np.concatenate([r[k] for r in per_env_all]) for k in per_env_all[0]}
@@ -142,9 +154,10 @@ def evaluate(ac, task_cfg: TaskConfig, backend, terrain, episodes, seed, pose=No
         out["per_pose_success"] = {p: float(100 * per_env["success"][idx % 4 == i].mean())
                                    for i, p in enumerate(POSES) if np.any(idx % 4 == i)}
     if terrain != "flat":
-        lv = np.concatenate(levels)
-        out["per_level_success"] = {str(int(k) + 1): float(100 * per_env["success"][lv == k].mean())
-                                    for k in np.unique(lv)}
+        tiles = np.concatenate(env_tiles)
+        keys = level_keys(task.terrain, tiles)
+        in_tile_order = dict.fromkeys(keys[np.argsort(tiles, kind="stable")].tolist())
+        out["per_level_success"] = {k: float(100 * per_env["success"][keys == k].mean()) for k in in_tile_order}
     out.update({"backend": backend, "terrain": terrain, "seed": seed, "command": command,
                 "randomized": randomize, "friction_combine": friction_combine,
                 "restitution_combine": restitution_combine,

@@ -28,3 +28,5 @@ def test_shipped_ftsr_on_slopes_and_in_the_other_simulator(backend, terrain):
     episodes, seed 777. 32 episodes on another seed: floors of 65 %, ~3 binomial sigmas below."""
     r = evaluate_checkpoint(SHIPPED, backend, terrain, episodes=32, seed=4242, num_envs=32)
     assert r["success_rate"] >= 65.0, r
+    if terrain == "slope":   # every difficulty level met, reported by level
+        assert sorted(r["per_level_success"]) == ["1", "2", "3", "4"], r

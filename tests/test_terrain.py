@@ -88,3 +88,13 @@ def test_type_lists_build_those_columns_in_order():
     for bad in ("flat+lava", "flat+flat", "", "flat+"):
         with pytest.raises(ValueError, match="joined by '\\+'"):
             Terrain.make(bad)
+
+
+def test_per_level_keys_keep_types_apart_on_a_mix():
+    from ftsr_bench.evaluate import level_keys
+    slope = Terrain.make("slope")
+    assert level_keys(slope, [0, 1, 2, 3, 0]).tolist() == ["1", "2", "3", "4", "1"]
+    mix = Terrain.make("flat+slope")          # tiles 0-3 flat levels 1-4, 4-7 slope levels 1-4
+    assert level_keys(mix, [1, 5, 7]).tolist() == ["flat/2", "slope/2", "slope/4"]
+    # a mix evaluated on one of its types only reads as that type's levels
+    assert level_keys(mix, [4, 6]).tolist() == ["1", "3"]
