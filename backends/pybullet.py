@@ -1,7 +1,9 @@
 """PyBullet backend: the same URDF and heightfield, torque control with the shared actuation
 function on every substep (default motors disabled), the wrench re-applied every substep
 (PyBullet clears external forces after each stepSimulation), environments spread over
-worker processes (one DIRECT client per environment) so all cores are used.
+worker processes so all cores are used: each worker holds one DIRECT client (one world) with
+the terrain and its environments' robots, which collide with the ground only (collision
+filter groups), so one stepSimulation steps them all.
 
 Conventions converted at this module's boundary only:
 - quaternions: PyBullet (x, y, z, w) <-> project (w, x, y, z);
@@ -9,8 +11,15 @@ Conventions converted at this module's boundary only:
   is the base link frame (as MuJoCo's free joint), so poses and velocities are shifted;
 - angular velocity: PyBullet's world frame -> body frame.
 
-Each env's client loads only its own tile of the shared heightfield (plus a margin), at the
-same world coordinates, so heights match the numpy array exactly.
+One world per worker instead of one client per environment: ~128 clients per worker kept the
+CPU caches cold and every API call paid for it (measured per robot-substep with both cores
+busy: backend 69 vs 60 us over a raw step of ~53 us). Many envs share a tile (training: env i
+on tile i mod num_tiles; evaluation: four per tile), so each robot lives in its own slot of the
+world: robot k and its own copy of its tile's heightfield (plus a margin) are shifted by a
+world offset, which the state read-out removes again -- heights match the numpy array
+exactly, and robots never overlap (they would cost the broadphase dearly even with the
+collision filter that keeps them from touching each other). Rendering uses a separate client
+with one visual copy of the robot, so the physics world is never touched.
 Not supported by PyBullet's API: changing the base CoM at run time (`base_com_offset` is
 ignored, and reported in `unsupported_randomization`) and joint armature.
 """
@@ -26,6 +35,9 @@ from .base import PHYSICS_DT, Actuators, RobotState, check_params, check_step_ar
 
 CONTACT_GROUND = -1
 TILE_MARGIN = 1.0  # m of heightfield loaded around each env's tile
+SLOT_GAP = 2.0     # m of void between neighbouring robots' ground patches
+# collision filter: robots (group ROBOT) collide with the ground (group GROUND) only
+GROUND_GROUP, ROBOT_GROUP = 1, 2
 
 
 # -- quaternion helpers (w, x, y, z) -------------------------------------------------------
@@ -62,7 +74,8 @@ def _batch_state(worlds, joints):
     rows = [w.raw_state() for w in worlds]
     n, nf = len(rows), len(worlds[0].foot_links)
     col = lambda k: np.array([r[k] for r in rows], dtype=float)  # noqa: E731
-    com, qpb, v_com, ang_w = col(0), col(1), col(2), col(3)
+    off = np.array([w.offset for w in worlds])    # world -> terrain coordinates
+    com, qpb, v_com, ang_w = col(0) - off, col(1), col(2), col(3)
     quat = qpb[:, [3, 0, 1, 2]]
     com_local = np.array([w.com_local for w in worlds])
     pos = com - _rot(quat, com_local)
@@ -71,37 +84,105 @@ def _batch_state(worlds, joints):
     torque = np.array([w.torque for w in worlds])
     feet = col(4).reshape(n, nf, 3)
     trunk = np.array([r[5] for r in rows], dtype=bool)
-    foot_pos = col(6).reshape(n, nf, 3)
+    foot_pos = col(6).reshape(n, nf, 3) - off[:, None, :]
     return [pos, quat, lin, ang_body, joints[..., 0].copy(), joints[..., 1].copy(), torque, feet, trunk,
             foot_pos]
 
 
-class _World:
-    """One environment: a DIRECT client with terrain + robot (lives in a worker)."""
+def _load_ground(c, pb, ground, offset=(0.0, 0.0)):
+    """A static ground body: a plane for flat ground, else a heightfield patch (heights,
+    origin in terrain coordinates, resolution) shifted by `offset` (m, x and y)."""
+    heights, origin, res = ground
+    if heights is None:
+        shape = c.createCollisionShape(pb.GEOM_PLANE)
+        body = c.createMultiBody(0, shape, basePosition=[0, 0, 0])
+    else:
+        nx, ny = heights.shape
+        lo, hi = float(heights.min()), float(heights.max())
+        data = heights.T.ravel()  # index ix + iy * nx: rows run along x
+        shape = c.createCollisionShape(pb.GEOM_HEIGHTFIELD, meshScale=[res, res, 1.0],
+                                       heightfieldData=data.tolist(), numHeightfieldRows=nx,
+                                       numHeightfieldColumns=ny)
+        centre = [origin[0] + offset[0] + (nx - 1) * res / 2, origin[1] + offset[1] + (ny - 1) * res / 2,
+                  (lo + hi) / 2]
+        body = c.createMultiBody(0, shape, basePosition=centre)
+    c.changeDynamics(body, -1, lateralFriction=1.0, restitution=1.0)
+    c.setCollisionFilterGroupMask(body, -1, GROUND_GROUP, ROBOT_GROUP)
+    return body
 
-    def __init__(self, spec, terrain_patch, tile_xy):
+
+def _client(pb):
+    from pybullet_utils import bullet_client
+    c = bullet_client.BulletClient(connection_mode=pb.DIRECT)
+    c.setGravity(0, 0, -9.81)
+    c.setTimeStep(PHYSICS_DT)
+    c.setPhysicsEngineParameter(numSubSteps=0, numSolverIterations=50, enableConeFriction=1)
+    return c
+
+
+class _Sim:
+    """A worker's world: one DIRECT client; robots and their ground patches are added by
+    `_Robot` (flat ground: one plane shared by all)."""
+
+    def __init__(self, spec, flat: bool):
         import pybullet as pb
-        from pybullet_utils import bullet_client
-        self.pb = pb
-        c = self.c = bullet_client.BulletClient(connection_mode=pb.DIRECT)
-        c.setGravity(0, 0, -9.81)
-        c.setTimeStep(PHYSICS_DT)
-        c.setPhysicsEngineParameter(numSubSteps=0, numSolverIterations=50, enableConeFriction=1)
-        heights, origin, res = terrain_patch
-        if heights is None:
-            shape = c.createCollisionShape(pb.GEOM_PLANE)
-            self.ground = c.createMultiBody(0, shape, basePosition=[0, 0, 0])
-        else:
-            nx, ny = heights.shape
-            lo, hi = float(heights.min()), float(heights.max())
-            data = heights.T.ravel()  # index ix + iy * nx: rows run along x
-            shape = c.createCollisionShape(pb.GEOM_HEIGHTFIELD, meshScale=[res, res, 1.0],
-                                           heightfieldData=data.tolist(), numHeightfieldRows=nx,
-                                           numHeightfieldColumns=ny)
-            centre = [origin[0] + (nx - 1) * res / 2, origin[1] + (ny - 1) * res / 2, (lo + hi) / 2]
-            self.ground = c.createMultiBody(0, shape, basePosition=centre)
-        c.changeDynamics(self.ground, -1, lateralFriction=1.0, restitution=1.0)
-        self.robot = c.loadURDF(spec.urdf_path, basePosition=[tile_xy[0], tile_xy[1], 1.0],
+        self.pb, self.spec = pb, spec
+        c = self.c = _client(pb)
+        self.plane = _load_ground(c, pb, (None, None, 0.0)) if flat else None   # shared by all robots
+        import functools
+        self.step = functools.partial(pb.stepSimulation, physicsClientId=c._client)
+        self._view = None   # [client, robot copy, its ground body, robot shown] for rendering
+
+    def save(self):
+        return self.c.saveState()
+
+    def restore(self, sid):
+        self.c.restoreState(sid)
+
+    def render(self, robot, width, height, camera):
+        """Image of one robot: its pose copied onto a visual copy in a render client that holds
+        that robot's ground only."""
+        pb = self.pb
+        if self._view is None:
+            c = _client(pb)
+            self._view = [c, _Robot(self, self.spec, None, (0.0, 0.0), (0.0, 0.0), client=c), None, None]
+        c, view, ground, shown = self._view
+        if shown is not robot:
+            if ground is not None:
+                c.removeBody(ground)
+            patch = robot.ground_patch or (None, None, 0.0)   # flat: a plane
+            self._view[2:] = [_load_ground(c, pb, patch, robot.offset), robot]
+        com, qpb = robot.c.getBasePositionAndOrientation(robot.robot)
+        c.resetBasePositionAndOrientation(view.robot, com, qpb)
+        for j, js in zip(view.jidx, robot._get_js()):
+            c.resetJointState(view.robot, j, js[0], 0.0)
+        cam = camera or {}
+        m = c.computeViewMatrixFromYawPitchRoll(
+            cameraTargetPosition=[com[0], com[1], max(com[2], 0.3)], distance=cam.get("distance", 2.6),
+            yaw=cam.get("azimuth", 120.0) - 90.0, pitch=cam.get("elevation", -18.0), roll=0, upAxisIndex=2)
+        proj = c.computeProjectionMatrixFOV(fov=45, aspect=width / height, nearVal=0.05, farVal=50)
+        img = c.getCameraImage(width, height, m, proj, renderer=pb.ER_TINY_RENDERER)
+        return np.reshape(np.asarray(img[2], dtype=np.uint8), (height, width, 4))[:, :, :3].copy()
+
+    def close(self):
+        self.c.disconnect()
+        if self._view is not None:
+            self._view[0].disconnect()
+
+
+class _Robot:
+    """One environment's robot in a worker's world (or in the render client)."""
+
+    def __init__(self, sim, spec, ground_patch, offset, tile_xy, client=None):
+        """ground_patch: (heights, origin, resolution) of its tile, or None on flat ground (the
+        world's plane); offset: (x, y) m from terrain to world coordinates (its slot)."""
+        pb = self.pb = sim.pb
+        c = self.c = client or sim.c
+        self.ground_patch = ground_patch
+        self.offset = np.array([offset[0], offset[1], 0.0])
+        if client is None:
+            self.ground = sim.plane if ground_patch is None else _load_ground(c, pb, ground_patch, offset)
+        self.robot = c.loadURDF(spec.urdf_path, basePosition=[tile_xy[0] + offset[0], tile_xy[1] + offset[1], 1.0],
                                 flags=pb.URDF_USE_INERTIA_FROM_FILE)
         r = self.robot
         names = {c.getJointInfo(r, i)[1].decode(): i for i in range(c.getNumJoints(r))}
@@ -120,6 +201,7 @@ class _World:
         self.all_links = [-1] + list(range(c.getNumJoints(r)))
         for l in self.all_links:
             c.changeDynamics(r, l, lateralFriction=1.0, restitution=0.0)
+            c.setCollisionFilterGroupMask(r, l, ROBOT_GROUP, GROUND_GROUP)
         self.base_mass0 = c.getDynamicsInfo(r, -1)[0]
         self.com_local = np.array(c.getDynamicsInfo(r, -1)[3])  # base inertial frame in link frame
         self.total_mass = sum(c.getDynamicsInfo(r, l)[0] for l in self.all_links)
@@ -132,7 +214,6 @@ class _World:
         self._get_js = functools.partial(pb.getJointStates, r, self.jidx, physicsClientId=cid)
         self._set_tau = functools.partial(pb.setJointMotorControlArray, r, self.jidx, pb.TORQUE_CONTROL,
                                           physicsClientId=cid)
-        self._step = functools.partial(pb.stepSimulation, physicsClientId=cid)
         self._base = functools.partial(pb.getBasePositionAndOrientation, r, physicsClientId=cid)
         self._force = functools.partial(pb.applyExternalForce, r, -1, physicsClientId=cid)
         self._torque = functools.partial(pb.applyExternalTorque, r, -1, physicsClientId=cid)
@@ -141,7 +222,7 @@ class _World:
     def reset(self, pos, quat, qj, lin=None, ang_body=None, qdj=None):
         c = self.c
         com = pos + _rot(quat, self.com_local)
-        c.resetBasePositionAndOrientation(self.robot, com.tolist(), _to_pb(quat))
+        c.resetBasePositionAndOrientation(self.robot, (com + self.offset).tolist(), _to_pb(quat))
         lin = np.zeros(3) if lin is None else lin
         ang_w = _rot(quat, np.zeros(3) if ang_body is None else ang_body)
         v_com = lin + np.cross(ang_w, com - pos)
@@ -159,8 +240,8 @@ class _World:
         self._torque(torque, self.pb.WORLD_FRAME)
 
     def raw_state(self):
-        """This world's engine read-out as plain Python values (no numpy: ~10 tiny-array calls
-        per world cost more than the physics step); `_batch_state` converts the frames."""
+        """This robot's engine read-out as plain Python values (no numpy: ~10 tiny-array calls
+        per robot cost more than its physics step); `_batch_state` converts the frames."""
         pb, cid, r = self.pb, self._cid, self.robot
         com, qpb = pb.getBasePositionAndOrientation(r, physicsClientId=cid)
         v_com, ang_w = pb.getBaseVelocity(r, physicsClientId=cid)
@@ -197,17 +278,6 @@ class _World:
         if "base_mass_offset" in p:
             c.changeDynamics(r, -1, mass=float(self.base_mass0 + p["base_mass_offset"]))
 
-    def render(self, width, height, camera):
-        c = self.c
-        pos = self.state()[0]
-        cam = camera or {}
-        view = c.computeViewMatrixFromYawPitchRoll(
-            cameraTargetPosition=[pos[0], pos[1], max(pos[2], 0.3)], distance=cam.get("distance", 2.6),
-            yaw=cam.get("azimuth", 120.0) - 90.0, pitch=cam.get("elevation", -18.0), roll=0, upAxisIndex=2)
-        proj = c.computeProjectionMatrixFOV(fov=45, aspect=width / height, nearVal=0.05, farVal=50)
-        img = c.getCameraImage(width, height, view, proj, renderer=self.pb.ER_TINY_RENDERER)
-        return np.reshape(np.asarray(img[2], dtype=np.uint8), (height, width, 4))[:, :, :3].copy()
-
     def describe(self):
         c, r = self.c, self.robot
         names = {-1: c.getBodyInfo(r)[0].decode()}
@@ -224,30 +294,25 @@ class _World:
             out["joint_limits"][ji[1].decode()] = [lo, hi] if lo <= hi and ji[2] != self.pb.JOINT_FIXED and hi > lo else None
         return out
 
-    def get_state(self):
-        return self.c.saveState()
 
-    def set_state(self, sid):
-        self.c.restoreState(sid)
-
-
-def _worker(conn, spec, patches, tiles):
+def _worker(conn, spec, patches, offsets, tiles):
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     devnull = os.open(os.devnull, os.O_WRONLY)   # the C library prints on every connect
     os.dup2(devnull, 1)
     try:
-        worlds = [_World(spec, patch, xy) for patch, xy in zip(patches, tiles)]
-        act = Actuators(spec, len(worlds))
-        conn.send(("ok", [w.total_mass for w in worlds]))
+        sim = _Sim(spec, flat=patches[0] is None)
+        robots = [_Robot(sim, spec, patch, off, xy) for patch, off, xy in zip(patches, offsets, tiles)]
+        act = Actuators(spec, len(robots))
+        conn.send(("ok", [r.total_mass for r in robots]))
     except Exception as e:  # noqa: BLE001 - reported to the parent as one line
         conn.send(("error", f"{type(e).__name__}: {e}"))
         return
-    n = len(worlds)
-    # (n, J, 2) joint positions/velocities as of now: read once after each substep (while the
-    # world is hot in cache) and reused by the next substep's PD law and by "state"; dropped by
-    # whatever moves the joints outside `step` (reset, set_state, raw)
+    n = len(robots)
+    # (n, J, 2) joint positions/velocities as of now: read after each step and reused by the
+    # next substep's PD law and by "state"; dropped by whatever moves the joints outside
+    # `step` (reset, set_state, raw)
     joints = None
-    set_tau, step, get_js = ([getattr(w, a) for w in worlds] for a in ("_set_tau", "_step", "_get_js"))
+    set_tau, get_js = ([getattr(r, a) for r in robots] for a in ("_set_tau", "_get_js"))
     while True:
         cmd, arg = conn.recv()
         try:
@@ -264,55 +329,48 @@ def _worker(conn, spec, patches, tiles):
                 for _ in range(substeps):
                     tau = actuate(act.q_target, act.v_target, joints[..., 0], joints[..., 1], act.kp, act.kd,
                                   act.wheel_mask, act.effort, act.vmax, act.strength)
-                    # one pass per substep: torques, wrench (a zero one needs no calls), step,
-                    # joint read-out; bound functions, no per-world method frames (~3 us each)
-                    reads = []
                     for i, t in enumerate(tau.tolist()):
                         set_tau[i](forces=t)
-                        if has[i]:
-                            worlds[i].push(wf[i], wt[i])
-                        step[i]()
-                        reads.append(get_js[i]())
-                    joints = _joint_array(reads)
-                for i, w in enumerate(worlds):
-                    w.torque[:] = tau[i]
+                        if has[i]:   # a zero wrench needs no calls
+                            robots[i].push(wf[i], wt[i])
+                    sim.step()
+                    joints = _joint_array([get() for get in get_js])
+                for i, r in enumerate(robots):
+                    r.torque[:] = tau[i]
                 conn.send(("ok", None))
             elif cmd == "state":
                 if joints is None:
                     joints = _joint_array([get() for get in get_js])
-                conn.send(("ok", _batch_state(worlds, joints)))
+                conn.send(("ok", _batch_state(robots, joints)))
             elif cmd == "reset":
                 joints = None
                 for i, args in arg:
-                    worlds[i].reset(*args)
+                    robots[i].reset(*args)
                 conn.send(("ok", None))
             elif cmd == "randomize":
                 ids, params = arg
                 for k, i in enumerate(ids):
-                    worlds[i].randomize({p: v[k] for p, v in params.items()})
+                    robots[i].randomize({p: v[k] for p, v in params.items()})
                 act.randomize(np.asarray(ids, dtype=np.int64), params)
                 conn.send(("ok", None))
             elif cmd == "raw":
                 joints = None
                 for _ in range(arg):
-                    for w in worlds:
-                        w._step()
+                    sim.step()
                 conn.send(("ok", None))
             elif cmd == "render":
                 i, wd, ht, cam = arg
-                conn.send(("ok", worlds[i].render(wd, ht, cam)))
+                conn.send(("ok", sim.render(robots[i], wd, ht, cam)))
             elif cmd == "describe":
-                conn.send(("ok", worlds[0].describe()))
+                conn.send(("ok", robots[0].describe()))
             elif cmd == "get_state":
-                conn.send(("ok", ([w.get_state() for w in worlds], act.torque.copy())))
+                conn.send(("ok", (sim.save(), act.torque.copy())))
             elif cmd == "set_state":
                 joints = None
-                for w, sid in zip(worlds, arg):
-                    w.set_state(sid)
+                sim.restore(arg)
                 conn.send(("ok", None))
             elif cmd == "close":
-                for w in worlds:
-                    w.c.disconnect()
+                sim.close()
                 conn.send(("ok", None))
                 return
         except Exception as e:  # noqa: BLE001
@@ -334,8 +392,8 @@ class PybulletBackend:
     name = "pybullet"
 
     def __init__(self, robot_spec, terrain, num_envs, seed=0, num_workers=None, env_tiles=None):
-        """env_tiles: the tile each env lives on (default: the terrain's default spawn layout);
-        each worker loads only those tiles' heightfield patches."""
+        """env_tiles: the tile each env lives on (default: the terrain's default spawn layout),
+        where its robot is first placed (every worker's world holds the whole terrain)."""
         if not os.path.isfile(robot_spec.urdf_path):
             raise ValueError(f"URDF {robot_spec.urdf_path!r} does not exist")
         self.spec, self.terrain, self.num_envs = robot_spec, terrain, num_envs
@@ -352,9 +410,10 @@ class PybulletBackend:
         ctx = mp.get_context("spawn")
         self.conns, self.procs = [], []
         for ids in self.split:
-            patches = [self._patch(tiles[i]) for i in ids]
+            patches = [None if terrain.is_flat else self._patch(tiles[i]) for i in ids]
+            offsets = self._slots(len(ids)) - spawn[ids, :2]
             a, b = ctx.Pipe()
-            p = ctx.Process(target=_worker, args=(b, robot_spec, patches, spawn[ids, :2]), daemon=True)
+            p = ctx.Process(target=_worker, args=(b, robot_spec, patches, offsets, spawn[ids, :2]), daemon=True)
             p.start()
             b.close()   # the child holds its end: a crashed worker then reads as EOF, not a hang
             self.conns.append(a)
@@ -374,20 +433,24 @@ class PybulletBackend:
         self.unsupported_randomization = ("base_com_offset",)
 
     def _patch(self, tile):
+        """(heights, origin, resolution) of a tile plus TILE_MARGIN, in terrain coordinates."""
         t = self.terrain
-        if t.is_flat:
-            return (None, None, t.resolution)
         centre = t.tile_centres()[tile]
         half = t.tile_size / 2 + TILE_MARGIN
-        i0 = int(np.floor((centre[0] - half - t.origin[0]) / t.resolution))
-        j0 = int(np.floor((centre[1] - half - t.origin[1]) / t.resolution))
+        i0 = max(int(np.floor((centre[0] - half - t.origin[0]) / t.resolution)), 0)
+        j0 = max(int(np.floor((centre[1] - half - t.origin[1]) / t.resolution)), 0)
         nx, ny = t.heights.shape
-        i0, j0 = max(i0, 0), max(j0, 0)
         k = int(round(2 * half / t.resolution)) + 1
-        i1, j1 = min(i0 + k, nx), min(j0 + k, ny)
-        patch = t.heights[i0:i1, j0:j1].copy()
-        origin = t.origin + np.array([i0, j0]) * t.resolution
-        return (patch, origin, t.resolution)
+        patch = t.heights[i0:min(i0 + k, nx), j0:min(j0 + k, ny)].copy()
+        return (patch, t.origin + np.array([i0, j0]) * t.resolution, t.resolution)
+
+    def _slots(self, n):
+        """(n, 2) world x, y of the slot centres of a worker's n robots: a square grid whose
+        pitch keeps neighbouring ground patches SLOT_GAP apart."""
+        pitch = self.terrain.tile_size + 2 * TILE_MARGIN + SLOT_GAP
+        cols = int(np.ceil(np.sqrt(n)))
+        k = np.arange(n)
+        return np.stack([k % cols, k // cols], 1) * pitch
 
     def _call(self, msgs):
         for c, m in zip(self.conns, msgs):
@@ -468,7 +531,7 @@ class PybulletBackend:
         return self._call([("get_state", None)] * self.num_workers)
 
     def set_state(self, st):
-        self._call([("set_state", s[0]) for s in st])
+        self._call([("set_state", s[0]) for s in st])   # each worker's (world state id, torques)
 
     def close(self):
         for c, p in zip(self.conns, self.procs):

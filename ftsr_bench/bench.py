@@ -21,6 +21,9 @@ from .config import TaskConfig
 from .task import DECIMATION, FallRecoveryTask
 
 
+ROUNDS = 5
+
+
 def _lying(spec, be, n):
     from .rotations import quat_from_euler
     pos, _ = be.terrain.spawn_points(n)
@@ -58,9 +61,10 @@ def bench_sim(backend: str, robot: str, num_envs: int, steps: int = 200, terrain
     def raw_step():
         be.raw_step(DECIMATION)
 
-    # alternate raw and backend from the same state so both see the same contacts; best of 3
+    # alternate raw and backend from the same state so both see the same contacts; best of 5
+    # rounds (on this shared 2-core VM single rounds vary by +-10 %; the best filters bursts)
     t_raw = t_be = np.inf
-    for _ in range(3):
+    for _ in range(ROUNDS):
         be.set_state(snapshot)
         t_raw = min(t_raw, _time(raw_step, steps, repeats=1))
         be.set_state(snapshot)

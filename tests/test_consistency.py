@@ -84,6 +84,35 @@ def test_pybullet_joint_readout_is_never_stale(biped):
         be.close()
 
 
+@pytest.mark.parametrize("terrain", ["flat", "slope"])
+def test_pybullet_robots_sharing_a_tile_do_not_interact(biped, terrain):
+    """A worker's robots share one world, each in its own slot (shifted, with its own ground
+    patch): four envs dropped on the same tile in the same state move alike and are reported at
+    the tile, in terrain coordinates. On flat ground they agree to rounding; on a heightfield
+    the slots' different world coordinates round the triangle contacts differently, and contact
+    amplifies that (measured ~1e-4 m after 0.4 s, ~1e-3 m after 1.2 s)."""
+    n = 4
+    be = backends.make("pybullet", biped, terrain, n, num_workers=1, env_tiles=[2] * n)
+    try:
+        centre = be.terrain.tile_centres()[2]
+        pos = np.tile([centre[0], centre[1], be.terrain.height_at(centre[0], centre[1]) + 0.4], (n, 1))
+        quat = np.tile([0.7071068, 0.7071068, 0, 0], (n, 1))   # on its side
+        q0 = np.tile(biped.default_joint_pos, (n, 1))
+        be.reset(np.arange(n), pos, quat, q0)
+        for _ in range(60):
+            be.step(q0, np.zeros((n, 2)))
+        st = be.state()
+        tol = 1e-9 if terrain == "flat" else 5e-3
+        assert np.abs(st.base_pos - st.base_pos[0]).max() < tol, st.base_pos
+        assert np.abs(st.joint_pos - st.joint_pos[0]).max() < 20 * tol
+        assert np.linalg.norm(st.base_pos[0, :2] - centre) < 1.0
+        ground = be.terrain.height_at(st.base_pos[:, 0], st.base_pos[:, 1])
+        assert np.all(np.abs(st.base_pos[:, 2] - ground) < 0.4)
+        assert np.all(np.linalg.norm(st.foot_pos[..., :2] - st.base_pos[:, None, :2], axis=-1) < 1.0)
+    finally:
+        be.close()
+
+
 def test_pybullet_bad_urdf(biped, tmp_path):
     import dataclasses
     bad = tmp_path / "broken.urdf"
