@@ -63,25 +63,25 @@ def _to_pb(q):
 
 
 def _joint_array(reads):
-    """(n, J, 2) positions and velocities from per-world getJointStates results."""
+    """(n, J, 2) positions and velocities from per-robot getJointStates results."""
     return np.array([[(js[0], js[1]) for js in r] for r in reads], dtype=float)
 
 
-def _batch_state(worlds, joints):
-    """The RobotState fields of these worlds as (n, ...) arrays, in the project's conventions:
+def _batch_state(robots, joints):
+    """The RobotState fields of these robots as (n, ...) arrays, in the project's conventions:
     base link frame (PyBullet reports the inertial frame), (w, x, y, z) quaternions, body-frame
     angular velocity. `joints`: their (n, J, 2) joint read-out, taken after the last substep."""
-    rows = [w.raw_state() for w in worlds]
-    n, nf = len(rows), len(worlds[0].foot_links)
+    rows = [w.raw_state() for w in robots]
+    n, nf = len(rows), len(robots[0].foot_links)
     col = lambda k: np.array([r[k] for r in rows], dtype=float)  # noqa: E731
-    off = np.array([w.offset for w in worlds])    # world -> terrain coordinates
+    off = np.array([w.offset for w in robots])    # world -> terrain coordinates
     com, qpb, v_com, ang_w = col(0) - off, col(1), col(2), col(3)
     quat = qpb[:, [3, 0, 1, 2]]
-    com_local = np.array([w.com_local for w in worlds])
+    com_local = np.array([w.com_local for w in robots])
     pos = com - _rot(quat, com_local)
     lin = v_com + _cross(ang_w, pos - com)
     ang_body = _rot_inv(quat, ang_w)
-    torque = np.array([w.torque for w in worlds])
+    torque = np.array([w.torque for w in robots])
     feet = col(4).reshape(n, nf, 3)
     trunk = np.array([r[5] for r in rows], dtype=bool)
     foot_pos = col(6).reshape(n, nf, 3) - off[:, None, :]
