@@ -67,10 +67,11 @@ def _joint_array(reads):
     return np.array([[(js[0], js[1]) for js in r] for r in reads], dtype=float)
 
 
-def _batch_state(robots, joints):
+def _batch_state(robots, joints, torque):
     """The RobotState fields of these robots as (n, ...) arrays, in the project's conventions:
     base link frame (PyBullet reports the inertial frame), (w, x, y, z) quaternions, body-frame
-    angular velocity. `joints`: their (n, J, 2) joint read-out, taken after the last substep."""
+    angular velocity. `joints`: their (n, J, 2) joint read-out, taken after the last substep;
+    `torque`: (n, J) the torques applied on it."""
     rows = [w.raw_state() for w in robots]
     n, nf = len(rows), len(robots[0].foot_links)
     col = lambda k: np.array([r[k] for r in rows], dtype=float)  # noqa: E731
@@ -81,12 +82,11 @@ def _batch_state(robots, joints):
     pos = com - _rot(quat, com_local)
     lin = v_com + _cross(ang_w, pos - com)
     ang_body = _rot_inv(quat, ang_w)
-    torque = np.array([w.torque for w in robots])
     feet = col(4).reshape(n, nf, 3)
     trunk = np.array([r[5] for r in rows], dtype=bool)
     foot_pos = col(6).reshape(n, nf, 3) - off[:, None, :]
-    return [pos, quat, lin, ang_body, joints[..., 0].copy(), joints[..., 1].copy(), torque, feet, trunk,
-            foot_pos]
+    return [pos, quat, lin, ang_body, joints[..., 0].copy(), joints[..., 1].copy(), torque.copy(), feet,
+            trunk, foot_pos]
 
 
 def _load_ground(c, pb, ground, offset=(0.0, 0.0)):
@@ -145,14 +145,14 @@ class _Sim:
         pb = self.pb
         if self._view is None:
             c = _client(pb)
-            self._view = [c, _Robot(self, self.spec, None, (0.0, 0.0), (0.0, 0.0), client=c), None, None]
+            self._view = [c, _Robot(self, self.spec, (None, None, 0.0), (0.0, 0.0), (0.0, 0.0), client=c),
+                          None, None]
         c, view, ground, shown = self._view
         if shown is not robot:
             if ground is not None:
                 c.removeBody(ground)
-            patch = robot.ground_patch or (None, None, 0.0)   # flat: a plane
-            self._view[2:] = [_load_ground(c, pb, patch, robot.offset), robot]
-        com, qpb = robot.c.getBasePositionAndOrientation(robot.robot)
+            self._view[2:] = [_load_ground(c, pb, robot.ground_patch, robot.offset), robot]
+        com, qpb = robot._base()
         c.resetBasePositionAndOrientation(view.robot, com, qpb)
         for j, js in zip(view.jidx, robot._get_js()):
             c.resetJointState(view.robot, j, js[0], 0.0)
@@ -174,14 +174,19 @@ class _Robot:
     """One environment's robot in a worker's world (or in the render client)."""
 
     def __init__(self, sim, spec, ground_patch, offset, tile_xy, client=None):
-        """ground_patch: (heights, origin, resolution) of its tile, or None on flat ground (the
-        world's plane); offset: (x, y) m from terrain to world coordinates (its slot)."""
+        """ground_patch: (heights, origin, resolution) of its tile, heights None on flat ground
+        (the world's plane); offset: (x, y) m from terrain to world coordinates (its slot);
+        client: a render client to load a visual copy into (no ground of its own)."""
         pb = self.pb = sim.pb
         c = self.c = client or sim.c
         self.ground_patch = ground_patch
         self.offset = np.array([offset[0], offset[1], 0.0])
-        if client is None:
-            self.ground = sim.plane if ground_patch is None else _load_ground(c, pb, ground_patch, offset)
+        if client is not None:
+            self.ground = None
+        elif ground_patch[0] is None:
+            self.ground = sim.plane
+        else:
+            self.ground = _load_ground(c, pb, ground_patch, offset)
         self.robot = c.loadURDF(spec.urdf_path, basePosition=[tile_xy[0] + offset[0], tile_xy[1] + offset[1], 1.0],
                                 flags=pb.URDF_USE_INERTIA_FROM_FILE)
         r = self.robot
@@ -205,7 +210,6 @@ class _Robot:
         self.base_mass0 = c.getDynamicsInfo(r, -1)[0]
         self.com_local = np.array(c.getDynamicsInfo(r, -1)[3])  # base inertial frame in link frame
         self.total_mass = sum(c.getDynamicsInfo(r, l)[0] for l in self.all_links)
-        self.torque = np.zeros(len(self.jidx))
         # the hot path calls the module functions with physicsClientId directly: the
         # bullet_client wrapper adds ~40 % to each call
         cid = self._cid = c._client
@@ -230,7 +234,6 @@ class _Robot:
         qdj = np.zeros(len(self.jidx)) if qdj is None else qdj
         for j, q, qd in zip(self.jidx, qj, qdj):
             c.resetJointState(self.robot, j, float(q), float(qd))
-        self.torque[:] = 0.0
 
     def push(self, force, torque):
         """The base wrench, at the CoM, world frame (PyBullet clears external forces after every
@@ -261,9 +264,6 @@ class _Robot:
                     feet[3 * k + a] += fn * n[a] + f1 * d1[a] + f2 * d2[a]
         foot_pos = [ls[4] for ls in pb.getLinkStates(r, self.foot_links, physicsClientId=cid)]
         return (com, qpb, v_com, ang_w, feet, trunk, foot_pos)
-
-    def state(self):
-        return [v[0] for v in _batch_state([self], _joint_array([self._get_js()]))]
 
     def randomize(self, p):
         c, r = self.c, self.robot
@@ -300,7 +300,7 @@ def _worker(conn, spec, patches, offsets, tiles):
     devnull = os.open(os.devnull, os.O_WRONLY)   # the C library prints on every connect
     os.dup2(devnull, 1)
     try:
-        sim = _Sim(spec, flat=patches[0] is None)
+        sim = _Sim(spec, flat=patches[0][0] is None)
         robots = [_Robot(sim, spec, patch, off, xy) for patch, off, xy in zip(patches, offsets, tiles)]
         act = Actuators(spec, len(robots))
         conn.send(("ok", [r.total_mass for r in robots]))
@@ -313,6 +313,10 @@ def _worker(conn, spec, patches, offsets, tiles):
     # `step` (reset, set_state, raw)
     joints = None
     set_tau, get_js = ([getattr(r, a) for r in robots] for a in ("_set_tau", "_get_js"))
+
+    def read_joints():
+        return _joint_array([get() for get in get_js])
+
     while True:
         cmd, arg = conn.recv()
         try:
@@ -325,7 +329,7 @@ def _worker(conn, spec, patches, offsets, tiles):
                     has = (np.any(wrench[0] != 0, 1) | np.any(wrench[1] != 0, 1)).tolist()
                     wf, wt = wrench[0].tolist(), wrench[1].tolist()
                 if joints is None:
-                    joints = _joint_array([get() for get in get_js])
+                    joints = read_joints()
                 for _ in range(substeps):
                     tau = actuate(act.q_target, act.v_target, joints[..., 0], joints[..., 1], act.kp, act.kd,
                                   act.wheel_mask, act.effort, act.vmax, act.strength)
@@ -334,18 +338,18 @@ def _worker(conn, spec, patches, offsets, tiles):
                         if has[i]:   # a zero wrench needs no calls
                             robots[i].push(wf[i], wt[i])
                     sim.step()
-                    joints = _joint_array([get() for get in get_js])
-                for i, r in enumerate(robots):
-                    r.torque[:] = tau[i]
+                    joints = read_joints()
+                act.torque[:] = tau
                 conn.send(("ok", None))
             elif cmd == "state":
                 if joints is None:
-                    joints = _joint_array([get() for get in get_js])
-                conn.send(("ok", _batch_state(robots, joints)))
+                    joints = read_joints()
+                conn.send(("ok", _batch_state(robots, joints, act.torque)))
             elif cmd == "reset":
                 joints = None
                 for i, args in arg:
                     robots[i].reset(*args)
+                    act.torque[i] = 0.0
                 conn.send(("ok", None))
             elif cmd == "randomize":
                 ids, params = arg
@@ -392,8 +396,8 @@ class PybulletBackend:
     name = "pybullet"
 
     def __init__(self, robot_spec, terrain, num_envs, seed=0, num_workers=None, env_tiles=None):
-        """env_tiles: the tile each env lives on (default: the terrain's default spawn layout),
-        where its robot is first placed (every worker's world holds the whole terrain)."""
+        """env_tiles: the tile each env lives on (default: the terrain's default spawn layout):
+        each robot gets a copy of that tile's heightfield patch in its slot."""
         if not os.path.isfile(robot_spec.urdf_path):
             raise ValueError(f"URDF {robot_spec.urdf_path!r} does not exist")
         self.spec, self.terrain, self.num_envs = robot_spec, terrain, num_envs
@@ -410,7 +414,7 @@ class PybulletBackend:
         ctx = mp.get_context("spawn")
         self.conns, self.procs = [], []
         for ids in self.split:
-            patches = [None if terrain.is_flat else self._patch(tiles[i]) for i in ids]
+            patches = [self._patch(tiles[i]) for i in ids]
             offsets = self._slots(len(ids)) - spawn[ids, :2]
             a, b = ctx.Pipe()
             p = ctx.Process(target=_worker, args=(b, robot_spec, patches, offsets, spawn[ids, :2]), daemon=True)
@@ -433,8 +437,11 @@ class PybulletBackend:
         self.unsupported_randomization = ("base_com_offset",)
 
     def _patch(self, tile):
-        """(heights, origin, resolution) of a tile plus TILE_MARGIN, in terrain coordinates."""
+        """(heights, origin, resolution) of a tile plus TILE_MARGIN, in terrain coordinates;
+        heights None on flat ground (the world's shared plane)."""
         t = self.terrain
+        if t.is_flat:
+            return (None, None, t.resolution)
         centre = t.tile_centres()[tile]
         half = t.tile_size / 2 + TILE_MARGIN
         i0 = max(int(np.floor((centre[0] - half - t.origin[0]) / t.resolution)), 0)

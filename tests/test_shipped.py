@@ -24,8 +24,8 @@ def test_shipped_ftsr_gets_up_unassisted():
 
 @pytest.mark.parametrize("backend,terrain", [("mujoco", "slope"), ("pybullet", "flat")])
 def test_shipped_ftsr_on_slopes_and_in_the_other_simulator(backend, terrain):
-    """README: 87.5 % on slopes (MuJoCo) and 85.0 % in PyBullet (trained in MuJoCo only), 200
-    episodes, seed 777. 32 episodes on another seed: floors of 65 %, ~3 binomial sigmas below."""
+    """README: 87.5 % on slopes (MuJoCo) and 82.0 % in PyBullet (trained in MuJoCo only; 85.0 %
+    with the per-client backend), 200 episodes, seed 777. 32 episodes on another seed: floors of 65 %, ~3 binomial sigmas below."""
     r = evaluate_checkpoint(SHIPPED, backend, terrain, episodes=32, seed=4242, num_envs=32)
     assert r["success_rate"] >= 65.0, r
     if terrain == "slope":   # every difficulty level met, reported by level
