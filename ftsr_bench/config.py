@@ -70,6 +70,9 @@ class TaskConfig:
     initial_stage: int = 0               # stage the schedule starts in (continuing from weights)
     pose_curriculum: bool = False        # training: sample the poses the policy still fails more often
     assist_dropout: float = 0.0          # training: fraction of episodes without any assistance
+    # training: each assisted episode gets its own level u ~ U(1 - assist_spread, 1) of the
+    # current assist (F and T of Eq. 4 times u), so the population spans the levels below s
+    assist_spread: float = 0.0
     # contact friction from the DR table's robot friction mu ~ U(0.1, 1.7): "average" = the
     # paper's simulator (IsaacGym/PhysX averages the two shapes' coefficients with the ground's
     # 1.0: (mu + 1) / 2 in [0.55, 1.35]); "robot" = mu itself ([0.1, 1.7]; ice at the low end)
@@ -106,6 +109,8 @@ class TaskConfig:
             bad("single_stage", self.single_stage, "None, 0, 1, 2")
         if not 0.0 <= self.assist_dropout <= 1.0:
             bad("assist_dropout", self.assist_dropout, "0..1")
+        if not 0.0 <= self.assist_spread <= 1.0:
+            bad("assist_spread", self.assist_spread, "0..1")
         if self.friction_combine not in FRICTION_COMBINE:
             bad("friction_combine", self.friction_combine, ", ".join(FRICTION_COMBINE))
         if self.restitution_combine not in RESTITUTION_COMBINE:

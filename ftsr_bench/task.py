@@ -39,6 +39,7 @@ Training-only options (`TaskConfig`; the evaluation protocol switches them all o
 |------------------|--------------------------------------------------------------------------|
 | stagger_start    | first episodes start at a random step (desynchronized resets)            |
 | assist_dropout   | fraction of episodes with no assistance at all                           |
+| assist_spread    | each assisted episode's level u ~ U(1 - spread, 1) times the assist      |
 | pose_curriculum  | poses sampled with weight 1 - smoothed success + 0.2                     |
 | initial_stage    | stage the reward schedule starts in (continuing a staged run)            |
 """
@@ -149,6 +150,7 @@ class FallRecoveryTask:
         self._stats = np.zeros(4)  # sum(h > h1), sum(h > h2), sum |F|, count
         self.pose_idx = np.zeros(n, dtype=np.int64)
         self.assist_on = np.ones(n, dtype=bool)
+        self.assist_level = np.ones(n)        # per-episode multiplier u of the assist (assist_spread)
         self.in_first_episode = np.ones(n, dtype=bool)
         self._ep_stats = np.zeros(2)           # finished assisted episodes, of those ending above h_succ
         self.pose_success = np.full(4, 0.5)   # smoothed success per pose (episode end above h_succ)
@@ -261,6 +263,9 @@ class FallRecoveryTask:
         # assist dropout: a fraction of the training episodes get no assistance at all, so the
         # unassisted rise is practised (and rewarded) all along, not only once s reaches 0
         self.assist_on[ids] = self.rng.random(k) >= c.assist_dropout if c.assist_dropout > 0 else True
+        # assist spread: the episodes span the levels between (1 - spread) s and s, so the ones
+        # just below the level the policy still needs are always there to learn from
+        self.assist_level[ids] = 1.0 - c.assist_spread * self.rng.random(k) if c.assist_spread > 0 else 1.0
         self.action[ids] = self.last_action[ids] = self.last_last_action[ids] = 0.0
         self.last_qvel[ids] = 0.0
         self.force[ids] = self.torque[ids] = 0.0
@@ -328,6 +333,9 @@ class FallRecoveryTask:
         off = (self.t < self.unactuated_steps) | ~self.assist_on
         f[off] = 0.0
         t[off] = 0.0
+        if self.cfg.assist_spread > 0:
+            f *= self.assist_level[:, None]
+            t *= self.assist_level[:, None]
         return f, t
 
     # -- step ---------------------------------------------------------------------------------
@@ -474,7 +482,8 @@ class FallRecoveryTask:
         return stats
 
     _BUFFERS = ("t", "idle", "action", "last_action", "last_last_action", "last_qvel", "commands",
-                "force", "torque", "history", "_stats", "pose_idx", "pose_success", "assist_on", "_ep_stats", "in_first_episode")
+                "force", "torque", "history", "_stats", "pose_idx", "pose_success", "assist_on", "assist_level", "_ep_stats",
+                "in_first_episode")
 
     def full_state(self) -> dict:
         """The whole simulation + task state (for exact resume), numpy arrays as torch tensors."""

@@ -176,6 +176,25 @@ def test_assist_dropout_switches_whole_episodes_off():
         TaskConfig(assist_dropout=1.5)
 
 
+def test_assist_spread_scales_each_episode_by_its_own_level():
+    """With assist_spread the wrench of each episode is u times the full one, u ~ U(1 - spread, 1)
+    drawn per episode; the costs follow the applied wrench."""
+    cfg = TaskConfig(num_envs=256, randomize=False, pose="back", unactuated_s=0.0)
+    full = FallRecoveryTask(cfg)
+    spread = FallRecoveryTask(dataclasses.replace(cfg, assist_spread=0.8))
+    u = spread.assist_level.copy()
+    assert u.min() >= 0.2 - 1e-12 and u.max() <= 1.0
+    assert abs(u.mean() - 0.6) < 0.05 and u.std() > 0.18        # U(0.2, 1): mean 0.6, std 0.23
+    a = np.zeros((256, 8))
+    _, _, _, _, i_full = full.step(a)
+    _, _, _, _, i_spread = spread.step(a)
+    assert np.all(i_full["force"][:, 2] > 0)
+    assert np.allclose(i_spread["force"], i_full["force"] * u[:, None])
+    assert np.allclose(i_spread["costs"], i_full["costs"] * u[:, None])
+    with pytest.raises(ValueError, match="assist_spread"):
+        TaskConfig(assist_spread=-0.1)
+
+
 def test_dr_friction_follows_the_papers_combine_rule():
     """The DR table's robot friction mu ~ U(0.1, 1.7) reaches the contact as (mu + 1) / 2 (PhysX's
     average against legged_gym's ground, the paper's simulator) by default, as mu with "robot"."""
