@@ -99,7 +99,7 @@ def build_parser():
     t.add_argument("--assist-dropout", type=_range("assist-dropout", 0.0, 1.0, float), default=0.0,
                    help="fraction of training episodes with no assistance at all")
     t.add_argument("--assist-spread", type=_range("assist-spread", 0.0, 1.0, float), default=0.0,
-                   help="each assisted episode gets the assist times u ~ U(1 - SPREAD, 1)")
+                   help="each assisted episode gets its own time factor max(0, s - SPREAD v), v ~ U(0, 1)")
     t.add_argument("--adapt-statistic", type=_choice("adapt-statistic", ADAPT_STATISTICS),
                    default="frac_above_h2", help="what --adapt-band applies to")
     t.add_argument("--initial-stage", type=_range("initial-stage", 0, 2), default=0,

@@ -70,8 +70,8 @@ class TaskConfig:
     initial_stage: int = 0               # stage the schedule starts in (continuing from weights)
     pose_curriculum: bool = False        # training: sample the poses the policy still fails more often
     assist_dropout: float = 0.0          # training: fraction of episodes without any assistance
-    # training: each assisted episode gets its own level u ~ U(1 - assist_spread, 1) of the
-    # current assist (F and T of Eq. 4 times u), so the population spans the levels below s
+    # training: each assisted episode gets its own time factor max(0, s - assist_spread * v),
+    # v ~ U(0, 1), in place of s of Eq. 4, so the population spans the levels just below s
     assist_spread: float = 0.0
     # contact friction from the DR table's robot friction mu ~ U(0.1, 1.7): "average" = the
     # paper's simulator (IsaacGym/PhysX averages the two shapes' coefficients with the ground's

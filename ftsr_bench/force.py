@@ -116,9 +116,10 @@ class AdaptiveScale:
 
 def assist_wrench(height, h_cmd, quat, iteration, cfg: ForceGuidanceConfig, scale=None):
     """Eq. 4. height, h_cmd (N,); quat (N, 4) (w, x, y, z). Returns (force, torque), (N, 3) each.
-    `scale` replaces the time factor s when given (the adaptive schedule)."""
+    `scale` replaces the time factor s when given (the adaptive schedule): a number, or one
+    per env (N,) (the assist spread)."""
     height = np.asarray(height, dtype=np.float64)
-    s = time_factor(iteration, cfg.t_tag) if scale is None else float(scale)
+    s = time_factor(iteration, cfg.t_tag) if scale is None else np.asarray(scale, dtype=np.float64)
     gain = height_factor(height, h_cmd, cfg.mu) * s
     force = np.zeros((len(height), 3))
     force[:, 2] = gain * cfg.f_max

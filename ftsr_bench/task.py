@@ -39,7 +39,7 @@ Training-only options (`TaskConfig`; the evaluation protocol switches them all o
 |------------------|--------------------------------------------------------------------------|
 | stagger_start    | first episodes start at a random step (desynchronized resets)            |
 | assist_dropout   | fraction of episodes with no assistance at all                           |
-| assist_spread    | each assisted episode's level u ~ U(1 - spread, 1) times the assist      |
+| assist_spread    | each assisted episode's time factor max(0, s - spread v), v ~ U(0, 1)    |
 | pose_curriculum  | poses sampled with weight 1 - smoothed success + 0.2                     |
 | initial_stage    | stage the reward schedule starts in (continuing a staged run)            |
 """
@@ -150,7 +150,7 @@ class FallRecoveryTask:
         self._stats = np.zeros(4)  # sum(h > h1), sum(h > h2), sum |F|, count
         self.pose_idx = np.zeros(n, dtype=np.int64)
         self.assist_on = np.ones(n, dtype=bool)
-        self.assist_level = np.ones(n)        # per-episode multiplier u of the assist (assist_spread)
+        self.assist_offset = np.zeros(n)       # per-episode v of assist_spread: s_env = max(0, s - spread v)
         self.in_first_episode = np.ones(n, dtype=bool)
         self._ep_stats = np.zeros(2)           # finished assisted episodes, of those ending above h_succ
         self.pose_success = np.full(4, 0.5)   # smoothed success per pose (episode end above h_succ)
@@ -263,9 +263,9 @@ class FallRecoveryTask:
         # assist dropout: a fraction of the training episodes get no assistance at all, so the
         # unassisted rise is practised (and rewarded) all along, not only once s reaches 0
         self.assist_on[ids] = self.rng.random(k) >= c.assist_dropout if c.assist_dropout > 0 else True
-        # assist spread: the episodes span the levels between (1 - spread) s and s, so the ones
-        # just below the level the policy still needs are always there to learn from
-        self.assist_level[ids] = 1.0 - c.assist_spread * self.rng.random(k) if c.assist_spread > 0 else 1.0
+        # assist spread: the episodes span the levels between s - spread and s, so the ones just
+        # below the level the policy still needs are always there to learn from
+        self.assist_offset[ids] = self.rng.random(k) if c.assist_spread > 0 else 0.0
         self.action[ids] = self.last_action[ids] = self.last_last_action[ids] = 0.0
         self.last_qvel[ids] = 0.0
         self.force[ids] = self.torque[ids] = 0.0
@@ -328,14 +328,14 @@ class FallRecoveryTask:
             f, t = self.curriculum.wrench(self.proj_g[:, 2])
         else:
             h_cmd = self.schedule.heights[-1] if c.force_target == "final" else self.schedule.h_cmd
+            scale = self.force_scale
+            if c.assist_spread > 0:
+                scale = np.maximum(0.0, scale - c.assist_spread * self.assist_offset)
             f, t = assist_wrench(self.height, np.full(n, h_cmd), self.state.base_quat, self.iteration, c.force,
-                                 scale=self.force_scale)
+                                 scale=scale)
         off = (self.t < self.unactuated_steps) | ~self.assist_on
         f[off] = 0.0
         t[off] = 0.0
-        if self.cfg.assist_spread > 0:
-            f *= self.assist_level[:, None]
-            t *= self.assist_level[:, None]
         return f, t
 
     # -- step ---------------------------------------------------------------------------------
@@ -482,7 +482,7 @@ class FallRecoveryTask:
         return stats
 
     _BUFFERS = ("t", "idle", "action", "last_action", "last_last_action", "last_qvel", "commands",
-                "force", "torque", "history", "_stats", "pose_idx", "pose_success", "assist_on", "assist_level", "_ep_stats",
+                "force", "torque", "history", "_stats", "pose_idx", "pose_success", "assist_on", "assist_offset", "_ep_stats",
                 "in_first_episode")
 
     def full_state(self) -> dict:

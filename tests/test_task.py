@@ -176,21 +176,28 @@ def test_assist_dropout_switches_whole_episodes_off():
         TaskConfig(assist_dropout=1.5)
 
 
-def test_assist_spread_scales_each_episode_by_its_own_level():
-    """With assist_spread the wrench of each episode is u times the full one, u ~ U(1 - spread, 1)
-    drawn per episode; the costs follow the applied wrench."""
+def test_assist_spread_gives_each_episode_its_own_level_below_s():
+    """With assist_spread w each episode's time factor is max(0, s - w v), v ~ U(0, 1) drawn per
+    episode; the costs follow the applied wrench."""
     cfg = TaskConfig(num_envs=256, randomize=False, pose="back", unactuated_s=0.0)
-    full = FallRecoveryTask(cfg)
+    full = FallRecoveryTask(cfg)                                  # time schedule, iteration 0: s = 1
     spread = FallRecoveryTask(dataclasses.replace(cfg, assist_spread=0.8))
-    u = spread.assist_level.copy()
-    assert u.min() >= 0.2 - 1e-12 and u.max() <= 1.0
-    assert abs(u.mean() - 0.6) < 0.05 and u.std() > 0.18        # U(0.2, 1): mean 0.6, std 0.23
+    v = spread.assist_offset.copy()
+    assert v.min() >= 0 and v.max() < 1 and abs(v.mean() - 0.5) < 0.05 and v.std() > 0.25
     a = np.zeros((256, 8))
     _, _, _, _, i_full = full.step(a)
     _, _, _, _, i_spread = spread.step(a)
+    level = 1.0 - 0.8 * v
     assert np.all(i_full["force"][:, 2] > 0)
-    assert np.allclose(i_spread["force"], i_full["force"] * u[:, None])
-    assert np.allclose(i_spread["costs"], i_full["costs"] * u[:, None])
+    assert np.allclose(i_spread["force"], i_full["force"] * level[:, None])
+    assert np.allclose(i_spread["costs"], i_full["costs"] * level[:, None])
+    # below s = spread the levels are clipped at 0 (some episodes get no help)
+    late = FallRecoveryTask(dataclasses.replace(cfg, assist_spread=0.8,
+                                                force=dataclasses.replace(cfg.force, t_tag=10)))
+    late.iteration = 7                                            # s = 0.3
+    _, _, _, _, info = late.step(a)
+    s_env = np.maximum(0.0, 0.3 - 0.8 * late.assist_offset)
+    assert np.any(s_env == 0) and np.all((info["force"][:, 2] == 0) == (s_env == 0))
     with pytest.raises(ValueError, match="assist_spread"):
         TaskConfig(assist_spread=-0.1)
 
