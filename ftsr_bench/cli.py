@@ -60,7 +60,7 @@ def build_parser():
 
     from .config import FRICTION_COMBINE, POSES, RESTITUTION_COMBINE
     from .evaluate import EVAL_FRICTION_COMBINE, EVAL_RESTITUTION_COMBINE
-    from .force import ADAPT_STATISTICS, FORCE_SCHEDULES
+    from .force import ADAPT_STATISTICS, FORCE_SCHEDULES, WITHDRAW_MODES
     from .learn.config import NETWORK_PRESETS, UPDATE_PRECISIONS
     from .terrain import TERRAIN_NAMES
     import baselines
@@ -98,6 +98,8 @@ def build_parser():
                    help="sample the fallen poses the policy still fails more often (weights 1 - success + 0.2)")
     t.add_argument("--assist-dropout", type=_range("assist-dropout", 0.0, 1.0, float), default=0.0,
                    help="fraction of training episodes with no assistance at all")
+    t.add_argument("--force-withdraw", type=_choice("force-withdraw", WITHDRAW_MODES), default="scale",
+                   help="what the time factor s withdraws: scale (Eq. 4) or height (the height the help reaches)")
     t.add_argument("--assist-spread", type=_range("assist-spread", 0.0, 1.0, float), default=0.0,
                    help="each assisted episode gets its own time factor max(0, s - SPREAD v), v ~ U(0, 1)")
     t.add_argument("--adapt-statistic", type=_choice("adapt-statistic", ADAPT_STATISTICS),

@@ -22,6 +22,7 @@ import numpy as np
 from .rotations import body_y_axis, body_z_axis
 
 FORCE_SCHEDULES = ("time", "adaptive")
+WITHDRAW_MODES = ("scale", "height")
 ADAPT_STATISTICS = ("frac_above_h2", "episode_success")
 
 
@@ -42,6 +43,12 @@ class ForceGuidanceConfig:
     # the statistic the band applies to: "frac_above_h2" (actuated env-steps above h2) or
     # "episode_success" (assisted episodes of the rollout that ended above h_succ)
     adapt_statistic: str = "frac_above_h2"
+    # what the time factor s withdraws: "scale" = the wrench's magnitude (Eq. 4 as written);
+    # "height" = the height the help reaches: Eq. 4 with s = 1 and h_cmd replaced by
+    # h_floor + s (h_cmd - h_floor), so the top of the rise is left to the policy first and
+    # the help shrinks towards the lying heights (at s = 0 nothing above h_floor is helped)
+    withdraw: str = "scale"
+    h_floor: float = 0.1        # m, below the base height of a lying robot
 
     def __post_init__(self):
         if self.schedule not in FORCE_SCHEDULES:
@@ -50,6 +57,9 @@ class ForceGuidanceConfig:
         if self.adapt_statistic not in ADAPT_STATISTICS:
             raise ValueError(f"ForceGuidanceConfig.adapt_statistic {self.adapt_statistic!r} is not valid; "
                              f"valid choices: {', '.join(ADAPT_STATISTICS)}")
+        if self.withdraw not in WITHDRAW_MODES:
+            raise ValueError(f"ForceGuidanceConfig.withdraw {self.withdraw!r} is not valid; "
+                             f"valid choices: {', '.join(WITHDRAW_MODES)}")
         if not 0 <= self.adapt_start <= 1:
             raise ValueError(f"ForceGuidanceConfig.adapt_start = {self.adapt_start} must be in [0, 1]")
         if not (0 < self.adapt_step <= 1 and 0 <= self.adapt_low <= self.adapt_high <= 1):
@@ -120,6 +130,9 @@ def assist_wrench(height, h_cmd, quat, iteration, cfg: ForceGuidanceConfig, scal
     per env (N,) (the assist spread)."""
     height = np.asarray(height, dtype=np.float64)
     s = time_factor(iteration, cfg.t_tag) if scale is None else np.asarray(scale, dtype=np.float64)
+    if cfg.withdraw == "height":    # s lowers the height the help reaches, not its magnitude
+        h_cmd = cfg.h_floor + s * (np.asarray(h_cmd, dtype=np.float64) - cfg.h_floor)
+        s = 1.0
     gain = height_factor(height, h_cmd, cfg.mu) * s
     force = np.zeros((len(height), 3))
     force[:, 2] = gain * cfg.f_max

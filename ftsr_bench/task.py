@@ -153,6 +153,7 @@ class FallRecoveryTask:
         self.assist_offset = np.zeros(n)       # per-episode v of assist_spread: s_env = max(0, s - spread v)
         self.in_first_episode = np.ones(n, dtype=bool)
         self._ep_stats = np.zeros(2)           # finished assisted episodes, of those ending above h_succ
+        self._ep_stats_off = np.zeros(2)       # the same for the unassisted (assist dropout) episodes
         self.pose_success = np.full(4, 0.5)   # smoothed success per pose (episode end above h_succ)
         self.state = None
         self.reset_all()
@@ -415,6 +416,7 @@ class FallRecoveryTask:
                 ok = self._track_poses(done_ids, info["final_height"])
                 helped = self.assist_on[done_ids]   # episodes that had assistance
                 self._ep_stats += (helped.sum(), (helped & ok).sum())
+                self._ep_stats_off += ((~helped).sum(), (~helped & ok).sum())
             if self.curriculum is not None:
                 self.curriculum.on_reset(self.height[done_ids])
             self._reset(done_ids)
@@ -473,7 +475,10 @@ class FallRecoveryTask:
                     self.adaptive.update(self._ep_stats[1] / self._ep_stats[0])
         if self._ep_stats[0] > 0:
             stats["assisted_episode_success"] = float(self._ep_stats[1] / self._ep_stats[0])
+        if self._ep_stats_off[0] > 0:   # the training policy's unassisted success (assist dropout)
+            stats["unassisted_episode_success"] = float(self._ep_stats_off[1] / self._ep_stats_off[0])
         self._ep_stats[:] = 0.0
+        self._ep_stats_off[:] = 0.0
         stats["stage"] = self.stage
         stats.update({f"pose_success/{p}": float(v) for p, v in zip(POSES, self.pose_success)})
         self._stats[:] = 0.0
@@ -482,7 +487,7 @@ class FallRecoveryTask:
         return stats
 
     _BUFFERS = ("t", "idle", "action", "last_action", "last_last_action", "last_qvel", "commands",
-                "force", "torque", "history", "_stats", "pose_idx", "pose_success", "assist_on", "assist_offset", "_ep_stats",
+                "force", "torque", "history", "_stats", "pose_idx", "pose_success", "assist_on", "assist_offset", "_ep_stats", "_ep_stats_off",
                 "in_first_episode")
 
     def full_state(self) -> dict:

@@ -78,6 +78,28 @@ def test_host_curriculum_law():
     assert c.force == 0.0
 
 
+def test_height_withdrawal_lowers_the_reach_not_the_magnitude():
+    """withdraw="height": s moves h_cmd to h_floor + s (h_cmd - h_floor) and the wrench keeps
+    Eq. 4's full magnitude below it; per-env scales (the assist spread) give per-env reaches."""
+    import dataclasses
+    cfg = dataclasses.replace(CFG, withdraw="height", h_floor=0.1)
+    h = np.array([0.15, 0.3, 0.45, 0.6])
+    q = np.repeat(UP, 4, 0)
+    for s in (1.0, 0.6, 0.3, 0.0):
+        reach = 0.1 + s * (0.75 - 0.1)
+        f, t = assist_wrench(h, np.full(4, 0.75), q, 0, cfg, scale=s)
+        assert np.allclose(f[:, 2], 400.0 * np.maximum(0.0, 1 - np.exp(-8.0 * (reach - h))))
+        assert np.all(t == 0)                                   # upright: no torque
+    f, _ = assist_wrench(np.full(2, 0.2), np.full(2, 0.75), np.repeat(UP, 2, 0), 0, cfg,
+                         scale=np.array([1.0, 0.0]))
+    assert f[0, 2] > 390 and f[1, 2] == 0.0                     # s = 0: nothing above h_floor
+    f_scale, _ = assist_wrench(h, np.full(4, 0.75), q, 0, CFG, scale=0.6)
+    f_height, _ = assist_wrench(h, np.full(4, 0.75), q, 0, cfg, scale=0.6)
+    assert f_height[0, 2] > f_scale[0, 2] and f_height[3, 2] == 0 < f_scale[3, 2]
+    with pytest.raises(ValueError, match="withdraw 'reach' is not valid; valid choices: scale, height"):
+        ForceGuidanceConfig(withdraw="reach")
+
+
 def test_config_validation():
     with pytest.raises(ValueError, match="t_tag"):
         ForceGuidanceConfig(t_tag=0)

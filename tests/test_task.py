@@ -176,6 +176,19 @@ def test_assist_dropout_switches_whole_episodes_off():
         TaskConfig(assist_dropout=1.5)
 
 
+def test_rollout_stats_keep_assisted_and_unassisted_episodes_apart():
+    """A motionless robot lying on its back ends a 2 s episode standing only when the full assist
+    (s = 1) carries it: the rollout reports 100 % assisted and 0 % unassisted success."""
+    t = FallRecoveryTask(TaskConfig(num_envs=64, episode_s=2.0, assist_dropout=0.5, randomize=False,
+                                    pose="back"))
+    for _ in range(101):
+        t.step(np.zeros((64, 8)))
+    stats = t.end_rollout(1)
+    assert stats["assisted_episode_success"] == 1.0 and stats["unassisted_episode_success"] == 0.0
+    quiet = t.end_rollout(2)                      # no episode ended since: neither is reported
+    assert "assisted_episode_success" not in quiet and "unassisted_episode_success" not in quiet
+
+
 def test_assist_spread_gives_each_episode_its_own_level_below_s():
     """With assist_spread w each episode's time factor is max(0, s - w v), v ~ U(0, 1) drawn per
     episode; the costs follow the applied wrench."""

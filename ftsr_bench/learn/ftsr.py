@@ -62,7 +62,7 @@ class TaskPPO(PPO):
                       "frac_above_h1": rollout["frac_above_h1"], "frac_above_h2": rollout["frac_above_h2"],
                       "force/scale": self.task.force_scale})
         stats.update({k: v for k, v in rollout.items()
-                      if k.startswith("pose_success/") or k == "assisted_episode_success"})
+                      if k.startswith("pose_success/") or k.endswith("_episode_success")})
         if self.task.curriculum is not None:
             stats["force/curriculum_N"] = self.task.curriculum.force
             stats["force/rescale"] = self.task.curriculum.rescale
