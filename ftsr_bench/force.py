@@ -12,6 +12,10 @@ world z), so log(R_tag R^T) = arccos(b_z . e_z) * unit(b_z x e_z): yaw is never 
 exactly upside down uses the body y axis as rotation axis.
 
 Costs per step (the constrained-RL signals): C1 = |F| / F_max, C2 = |T| / T_max.
+
+Variant (`ForceGuidanceConfig.withdraw = "height"`, an experiment): s moves the reach instead of
+the size, F = k(h; h_floor + s (h_cmd - h_floor)) F_max e_z (and T alike), so the top of the rise
+is the first part left to the policy.
 """
 from __future__ import annotations
 

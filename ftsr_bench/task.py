@@ -487,8 +487,8 @@ class FallRecoveryTask:
         return stats
 
     _BUFFERS = ("t", "idle", "action", "last_action", "last_last_action", "last_qvel", "commands",
-                "force", "torque", "history", "_stats", "pose_idx", "pose_success", "assist_on", "assist_offset", "_ep_stats", "_ep_stats_off",
-                "in_first_episode")
+                "force", "torque", "history", "_stats", "pose_idx", "pose_success", "assist_on",
+                "assist_offset", "_ep_stats", "_ep_stats_off", "in_first_episode")
 
     def full_state(self) -> dict:
         """The whole simulation + task state (for exact resume), numpy arrays as torch tensors."""
