@@ -70,8 +70,8 @@ def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
     task_kw = dict(robot=robot, backend=backend, terrain=terrain, num_envs=num_envs, seed=seed,
                    force=force, curriculum=curriculum, stagger_start=True,
                    initial_stage=o.initial_stage, pose_curriculum=o.pose_curriculum,
-                   assist_dropout=o.assist_dropout, assist_spread=o.assist_spread, friction_combine=o.friction_combine,
-                   restitution_combine=o.restitution_combine)
+                   assist_dropout=o.assist_dropout, assist_spread=o.assist_spread,
+                   friction_combine=o.friction_combine, restitution_combine=o.restitution_combine)
     if o.episode_s is not None:   # shorter episodes: more resets, i.e. more get-up attempts per step
         # (the lying-idle limit stays 10 s: a 3 s limit ended slow rises as failures)
         task_kw.update(episode_s=float(o.episode_s))

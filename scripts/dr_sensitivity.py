@@ -41,8 +41,10 @@ def main():
     try:
         for name, kw in {"(all randomized)": {}, **NOMINAL}.items():
             task_module._DR = dataclasses.replace(full, **kw)
-            row = [f"{b} {evaluate(ac, cfg, b, 'flat', a.episodes, a.seed, pose=a.pose, num_envs=a.episodes)['success_rate']:5.1f} %"
-                   for b in a.backends]
+            row = []
+            for b in a.backends:
+                r = evaluate(ac, cfg, b, "flat", a.episodes, a.seed, pose=a.pose, num_envs=a.episodes)
+                row.append(f"{b} {r['success_rate']:5.1f} %")
             print(f"{'nominal ' + name if kw else name:30s}", "   ".join(row), flush=True)
     finally:
         task_module._DR = full
