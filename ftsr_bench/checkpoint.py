@@ -10,7 +10,7 @@ from pathlib import Path
 
 import torch
 
-from .config import TaskConfig
+from .config import DomainRandomization, TaskConfig
 from .force import ForceCurriculumConfig, ForceGuidanceConfig
 from .learn.config import PPOConfig
 
@@ -40,6 +40,8 @@ def _tuples(d, cls):
             v = ForceGuidanceConfig(**v)
         elif f.name == "curriculum":
             v = ForceCurriculumConfig(**v)
+        elif f.name == "dr":
+            v = _tuples(v, DomainRandomization)
         elif isinstance(v, list):
             v = tuple(v)
         kw[f.name] = v

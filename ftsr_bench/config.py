@@ -1,7 +1,7 @@
 """Typed, validated task configuration."""
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 from backends import BACKENDS
 from robots import ROBOTS
@@ -31,6 +31,19 @@ class DomainRandomization:
     joint_scale: tuple[float, float] = (0.5, 1.5)      # x default joint angle
     euler_noise: float = 0.3                            # rad, U(-0.3, 0.3)
     base_vel: float = 0.5                               # U(-0.5, 0.5) m/s and rad/s
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, tuple):
+                if not (len(v) == 2 and v[0] <= v[1]):
+                    raise ValueError(f"DomainRandomization.{f.name} = {v!r} must be a range (low, high) "
+                                     "with low <= high")
+            elif not v >= 0:
+                raise ValueError(f"DomainRandomization.{f.name} = {v!r} must be >= 0 (a half-width)")
+        for name in ("friction", "restitution", "kp_kd_scale", "motor_strength", "joint_scale"):
+            if getattr(self, name)[0] < 0:
+                raise ValueError(f"DomainRandomization.{name} = {getattr(self, name)!r} must not go below 0")
 
 
 @dataclass(frozen=True)
@@ -81,6 +94,10 @@ class TaskConfig:
     # reasoning: "average" = PhysX's default with legged_gym's ground 0.0: e / 2 in [0.15, 0.5];
     # "robot" = e itself (PyBullet then bounces up to perfectly elastically)
     restitution_combine: str = "average"
+    # the DR ranges sampled at reset (the paper's table by default; the evaluation protocol
+    # always uses the table, see `evaluate.eval_config`); checkpoints written before the field
+    # existed load the table, which is what they trained with
+    dr: DomainRandomization = field(default_factory=DomainRandomization)
 
     def __post_init__(self):
         def bad(name, value, valid):
@@ -117,5 +134,7 @@ class TaskConfig:
             bad("restitution_combine", self.restitution_combine, ", ".join(RESTITUTION_COMBINE))
         if self.initial_stage not in (0, 1, 2):
             bad("initial_stage", self.initial_stage, "0, 1, 2")
+        if not isinstance(self.dr, DomainRandomization):
+            bad("dr", self.dr, "a DomainRandomization")
         if not 1 <= self.history <= 50:
             bad("history", self.history, "1..50")

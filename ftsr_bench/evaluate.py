@@ -8,7 +8,7 @@ import numpy as np
 import torch
 
 from . import checkpoint
-from .config import TaskConfig
+from .config import DomainRandomization, TaskConfig
 from .learn.config import NETWORK_PRESETS
 from .learn.networks import ActorCritic
 from .metrics import EpisodeMetrics, summarize
@@ -99,11 +99,12 @@ def _pre_reset(info, key, current):
 def eval_config(task_cfg: TaskConfig, backend, terrain, num_envs, seed, pose=None, command=None,
                 as_teacher=False, randomize=True, standing=False, spawn_type=None,
                 friction_combine=EVAL_FRICTION_COMBINE,
-                restitution_combine=EVAL_RESTITUTION_COMBINE) -> TaskConfig:
+                restitution_combine=EVAL_RESTITUTION_COMBINE, dr=None) -> TaskConfig:
     """The evaluation protocol's task: fixed whatever the policy was trained with (standing
     resets, staggered or shortened episodes, assist dropout, pose curriculum are all off; the
     DR friction and restitution rules are the protocol's, EVAL_FRICTION_COMBINE and
-    EVAL_RESTITUTION_COMBINE, by default)."""
+    EVAL_RESTITUTION_COMBINE, by default; the DR ranges are the paper's table unless `dr` is
+    given, a diagnostic such as scripts/dr_sensitivity.py)."""
     return dataclasses.replace(
         task_cfg, backend=backend, terrain=terrain, num_envs=num_envs, seed=seed,
         assist="none", episode_s=EVAL_EPISODE_S, pose=pose, balanced_poses=pose is None,
@@ -112,8 +113,8 @@ def eval_config(task_cfg: TaskConfig, backend, terrain, num_envs, seed, pose=Non
         pose_curriculum=False,
         fixed_command=None if command is None else (float(command), 0.0, 0.0),
         student_fraction=0.0 if as_teacher else 1.0, randomize=randomize, spawn_type=spawn_type,
-        friction_combine=friction_combine,
-        restitution_combine=restitution_combine, single_stage=2 if command is not None else task_cfg.single_stage)
+        friction_combine=friction_combine, restitution_combine=restitution_combine,
+        dr=DomainRandomization() if dr is None else dr, single_stage=2 if command is not None else task_cfg.single_stage)
 
 
 def with_fixed_assist(cfg: TaskConfig, scale: float) -> TaskConfig:
@@ -125,17 +126,19 @@ def with_fixed_assist(cfg: TaskConfig, scale: float) -> TaskConfig:
 
 def evaluate(ac, task_cfg: TaskConfig, backend, terrain, episodes, seed, pose=None, command=None,
              num_envs=200, as_teacher=False, randomize=True, standing=False, assist_scale=None,
-             friction_combine=EVAL_FRICTION_COMBINE, restitution_combine=EVAL_RESTITUTION_COMBINE):
+             friction_combine=EVAL_FRICTION_COMBINE, restitution_combine=EVAL_RESTITUTION_COMBINE,
+             dr=None):
     """Runs `episodes` episodes of 10 s; returns the summary dict (public JSON keys).
     standing=True evaluates balance from standing resets instead of recovery (warm starts);
-    assist_scale (diagnostics only) replays with force guidance at that fixed s."""
+    assist_scale and dr (diagnostics only) replay with force guidance at that fixed s, and with
+    those DR ranges instead of the paper's table."""
     per_env_all, env_tiles = [], []
     remaining, round_ = episodes, 0
     spawn_type = spawn_type_of(terrain)
     while remaining > 0:
         n = min(num_envs, remaining)
         cfg = eval_config(task_cfg, backend, terrain, n, seed + 1000 * round_, pose, command, as_teacher,
-                          randomize, standing, spawn_type, friction_combine, restitution_combine)
+                          randomize, standing, spawn_type, friction_combine, restitution_combine, dr)
         if assist_scale is not None:
             cfg = with_fixed_assist(cfg, assist_scale)
         task = FallRecoveryTask(cfg)

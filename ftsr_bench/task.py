@@ -52,7 +52,7 @@ import numpy as np
 import backends
 import robots
 
-from .config import GROUND_FRICTION, GROUND_RESTITUTION, POSES, DomainRandomization, TaskConfig
+from .config import GROUND_FRICTION, GROUND_RESTITUTION, POSES, TaskConfig
 from .force import AdaptiveScale, ForceCurriculum, assist_costs, assist_wrench, time_factor
 from .rewards import RewardInputs, RewardTable, StageSchedule
 from .rotations import projected_gravity, quat_from_euler, quat_rotate_inverse, yaw_of
@@ -66,7 +66,6 @@ GRID_X = np.linspace(-0.8, 0.8, 17)
 GRID_Y = np.linspace(-0.5, 0.5, 11)
 CONTACT_THRESHOLD = 1.0  # N
 _GRID = tuple(g.ravel()[None] for g in np.meshgrid(GRID_X, GRID_Y, indexing="ij"))
-_DR = DomainRandomization()   # the paper's DR table
 
 
 def _combine_with_ground(robot_value, ground_value, combine):
@@ -228,7 +227,7 @@ class FallRecoveryTask:
         if k == 0:
             return
         r, c = self.rng, self.cfg
-        dr = _DR
+        dr = c.dr
         noise = r.uniform(-dr.euler_noise, dr.euler_noise, size=(k, 3))
         if c.standing_reset:
             roll, pitch = noise[:, 0] * 0.3, noise[:, 1] * 0.3

@@ -10,8 +10,7 @@ import os
 
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-import ftsr_bench.task as task_module  # noqa: E402
-from ftsr_bench.config import POSES  # noqa: E402
+from ftsr_bench.config import POSES, DomainRandomization  # noqa: E402
 from ftsr_bench.evaluate import evaluate, policy_from_checkpoint  # noqa: E402
 
 # each group's nominal values: friction 1.0 (the ground's), restitution 0 (MuJoCo's default
@@ -37,17 +36,13 @@ def main():
     ap.add_argument("--seed", type=int, default=777)
     a = ap.parse_intermixed_args()
     ac, cfg, _, _ = policy_from_checkpoint(a.checkpoint)
-    full = task_module._DR
-    try:
-        for name, kw in {"(all randomized)": {}, **NOMINAL}.items():
-            task_module._DR = dataclasses.replace(full, **kw)
-            row = []
-            for b in a.backends:
-                r = evaluate(ac, cfg, b, "flat", a.episodes, a.seed, pose=a.pose, num_envs=a.episodes)
-                row.append(f"{b} {r['success_rate']:5.1f} %")
-            print(f"{'nominal ' + name if kw else name:30s}", "   ".join(row), flush=True)
-    finally:
-        task_module._DR = full
+    for name, kw in {"(all randomized)": {}, **NOMINAL}.items():
+        dr = dataclasses.replace(DomainRandomization(), **kw)
+        row = []
+        for b in a.backends:
+            r = evaluate(ac, cfg, b, "flat", a.episodes, a.seed, pose=a.pose, num_envs=a.episodes, dr=dr)
+            row.append(f"{b} {r['success_rate']:5.1f} %")
+        print(f"{'nominal ' + name if kw else name:30s}", "   ".join(row), flush=True)
 
 
 if __name__ == "__main__":

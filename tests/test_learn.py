@@ -210,6 +210,27 @@ def test_checkpoints_from_before_the_contact_rules_load_as_trained(tmp_path, mon
     assert (cfg.friction_combine, cfg.restitution_combine) == ("robot", "robot")
 
 
+def test_checkpoints_keep_their_dr_ranges_and_older_ones_load_the_table(tmp_path, monkeypatch):
+    """`TaskConfig.dr` round-trips through a checkpoint (ranges back as tuples); a checkpoint
+    written before the field existed loads the paper's table, which it was trained with."""
+    import dataclasses
+    from ftsr_bench.config import DomainRandomization
+    env, a = _small_learner()
+    from ftsr_bench.train import save_checkpoint
+    narrow = DomainRandomization(friction=(0.8, 1.2), base_vel=0.0)
+    path = tmp_path / "dr.pt"
+    save_checkpoint(a, baselines.get("ftsr"), dataclasses.replace(env.cfg, dr=narrow), a.cfg, path)
+    assert checkpoint.load(path)[1].dr == narrow
+    plain = checkpoint._plain
+    def plain_without_dr(c):
+        d = plain(c)
+        return {k: v for k, v in d.items() if k != "dr"} if isinstance(d, dict) else d
+    monkeypatch.setattr(checkpoint, "_plain", plain_without_dr)
+    old = tmp_path / "old.pt"
+    save_checkpoint(a, baselines.get("ftsr"), dataclasses.replace(env.cfg, dr=narrow), a.cfg, old)
+    assert checkpoint.load(old)[1].dr == DomainRandomization()
+
+
 def test_compiled_update_computes_the_same_losses_and_gradients():
     """--compile-update runs the same minibatch math through torch.compile: on one collected
     batch the losses and the gradient of every parameter match the eager ones (fp32, 1e-5)."""

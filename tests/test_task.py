@@ -252,6 +252,27 @@ def test_dr_restitution_follows_the_papers_combine_rule():
         TaskConfig(restitution_combine="max")
 
 
+def test_dr_ranges_are_part_of_the_task_config_and_the_protocol_resets_them():
+    """`TaskConfig.dr` is what `_reset` samples (a narrowed friction range reaches every contact);
+    the evaluation protocol puts the paper's table back unless a diagnostic passes its own."""
+    from ftsr_bench.config import DomainRandomization
+    from ftsr_bench.evaluate import eval_config
+    narrow = DomainRandomization(friction=(0.5, 0.5))
+    task = FallRecoveryTask(TaskConfig(num_envs=8, dr=narrow))
+    fr = task.backend.batch.expanded("geom_friction")[:, task.backend.robot_geoms[0], 0]
+    task.backend.close()
+    assert np.allclose(fr, 0.75)        # (0.5 + ground 1.0) / 2, the average rule
+    trained = TaskConfig(dr=narrow)
+    assert eval_config(trained, "mujoco", "flat", 4, 0).dr == DomainRandomization()
+    assert eval_config(trained, "mujoco", "flat", 4, 0, dr=narrow).dr == narrow
+    with pytest.raises(ValueError, match="friction"):
+        DomainRandomization(friction=(1.0, 0.5))
+    with pytest.raises(ValueError, match="euler_noise"):
+        DomainRandomization(euler_noise=-0.1)
+    with pytest.raises(ValueError, match="dr"):
+        TaskConfig(dr={"friction": (0.5, 0.5)})
+
+
 def test_evaluation_crosses_every_pose_with_every_terrain_level():
     """Evaluation cycles the poses over the env index; spawning blocks of four envs per tile
     puts every pose on every slope level (before, pose k only ever met level k)."""
