@@ -354,12 +354,11 @@ class PPO:
         if "teacher" not in self.obs:
             return torch.zeros(int(cfg["latent_dim"]))
         enc = mlp(self.dims["teacher"], NETWORK_PRESETS[cfg["network"]][1], int(cfg["latent_dim"]))
-        enc.load_state_dict({k[len("teacher_encoder."):]: v for k, v in src.items()
-                             if k.startswith("teacher_encoder.")})
+        enc.load_state_dict(_sub_state(src, "teacher_encoder."))
         x = self.obs["teacher"].cpu()
         if "norm.teacher.mean" in src:
             norm = Normalizer(self.dims["teacher"])
-            norm.load_state_dict({k[len("norm.teacher."):]: v for k, v in src.items() if k.startswith("norm.teacher.")})
+            norm.load_state_dict(_sub_state(src, "norm.teacher."))
             x = norm(x)
         return enc(x).mean(0)
 
@@ -385,3 +384,8 @@ class PPO:
             g["lr"] = self.lr
         self.iteration, self.total_steps = int(d["iteration"]), int(d["total_steps"])
         torch.set_rng_state(d["torch_rng"])
+
+
+def _sub_state(state: dict, prefix: str) -> dict:
+    """The entries of a state dict under `prefix`, with the prefix taken off (a submodule's)."""
+    return {k[len(prefix):]: v for k, v in state.items() if k.startswith(prefix)}
