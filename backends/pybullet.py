@@ -229,7 +229,7 @@ class _Robot:
         c.resetBasePositionAndOrientation(self.robot, (com + self.offset).tolist(), _to_pb(quat))
         lin = np.zeros(3) if lin is None else lin
         ang_w = _rot(quat, np.zeros(3) if ang_body is None else ang_body)
-        v_com = lin + np.cross(ang_w, com - pos)
+        v_com = lin + _cross(ang_w, com - pos)
         c.resetBaseVelocity(self.robot, v_com.tolist(), ang_w.tolist())
         qdj = np.zeros(len(self.jidx)) if qdj is None else qdj
         for j, q, qd in zip(self.jidx, qj, qdj):
