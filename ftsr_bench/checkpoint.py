@@ -15,6 +15,11 @@ from .force import ForceCurriculumConfig, ForceGuidanceConfig
 from .learn.config import PPOConfig
 
 FORMAT = "ftsr-bench/1"
+# TaskConfig fields added after checkpoints existed, whose default is not what those runs did:
+# a checkpoint without the key loads this value (fields absent here load their default, e.g.
+# `dr`, the paper's table, which every earlier run sampled). Those runs applied the robot's
+# contact coefficients as is.
+LEGACY_TASK_FIELDS = {"friction_combine": "robot", "restitution_combine": "robot"}
 
 
 class CheckpointError(ValueError):
@@ -95,8 +100,7 @@ def load(path):
                               f"(format {d.get('format') if isinstance(d, dict) else type(d).__name__!r}, "
                               f"expected {FORMAT!r})")
     if isinstance(d.get("task_config"), dict):
-        # written before these fields existed: those runs applied the robot's coefficients as is
-        d["task_config"] = {"friction_combine": "robot", "restitution_combine": "robot", **d["task_config"]}
+        d["task_config"] = {**LEGACY_TASK_FIELDS, **d["task_config"]}
     try:
         task_cfg = _tuples(d["task_config"], TaskConfig)
         ppo_cfg = _tuples(d["ppo_config"], PPOConfig)
