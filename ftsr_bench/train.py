@@ -94,6 +94,9 @@ class Logger:
         self.out = out
         self.csv_path = out / "progress.csv"
         self.fields = None
+        # cumulative iteration time (collection + update), the clock of "within N minutes of
+        # training": evaluations and checkpoint writes are not in it
+        self.train_time_s = 0.0
         self.tb = None
         tb_dir = out / "tb"
         if not resume and tb_dir.is_dir():   # a fresh run into an old directory: fresh events too
@@ -121,12 +124,16 @@ class Logger:
             return
         self.fields = rows[0]
         keep = [r for r in rows[1:] if r and int(float(r[0])) <= start_iteration]
+        if keep and "time/train_total_s" in self.fields:
+            self.train_time_s = float(keep[-1][self.fields.index("time/train_total_s")])
         tmp = self.csv_path.with_suffix(".csv.tmp")
         with open(tmp, "w", newline="") as f:
             csv.writer(f).writerows([self.fields, *keep])
         tmp.replace(self.csv_path)
 
     def log(self, it: int, stats: dict):
+        self.train_time_s += float(stats.get("time/collection", 0.0)) + float(stats.get("time/update", 0.0))
+        stats = {**stats, "time/train_total_s": self.train_time_s}
         row = {"iteration": it, **{k: (float(v) if not isinstance(v, str) else v) for k, v in stats.items()}}
         new = self.fields is None
         if new:
@@ -146,12 +153,62 @@ class Logger:
             self.tb.close()
 
 
+class PeriodicEval:
+    """The evaluation protocol (`evaluate.evaluate`: no assist, all four poses, the deployable
+    policy, deterministic) run on the learner's current policy every `every` iterations, one row
+    per run in `eval.csv` (iteration, env steps, training minutes, success, per pose). Training
+    statistics do not show it: the assisted population can look steady while the unassisted
+    deterministic policy collapses."""
+
+    FIELDS = ("iteration", "total_steps", "train_minutes", "success_rate", "front", "back", "left", "right")
+
+    def __init__(self, out: Path, method, task_cfg: TaskConfig, every: int, episodes: int, seed: int,
+                 terrain: str, resume: bool, start_iteration: int):
+        self.path, self.method, self.task_cfg = out / "eval.csv", method, task_cfg
+        self.every, self.episodes, self.seed, self.terrain = every, episodes, seed, terrain
+        rows = []
+        if resume and self.path.exists():   # keep the rows up to the checkpoint resumed from
+            with open(self.path, newline="") as f:
+                rows = [r for r in csv.DictReader(f) if int(r["iteration"]) <= start_iteration]
+        self._write(rows)
+
+    def _write(self, rows):
+        tmp = self.path.with_suffix(".csv.tmp")
+        with open(tmp, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=self.FIELDS)
+            w.writeheader()
+            w.writerows(rows)
+        tmp.replace(self.path)
+
+    def __call__(self, learner, train_time_s: float) -> dict:
+        from .evaluate import evaluate
+        policy = learner.policy
+        if next(policy.parameters()).device.type != "cpu":   # the evaluation's tensors are numpy/CPU
+            import copy
+            policy = copy.deepcopy(policy).cpu()
+        res = evaluate(policy, self.task_cfg, self.task_cfg.backend, self.terrain, self.episodes, self.seed,
+                       num_envs=self.episodes, as_teacher=self.method.eval_as_teacher)
+        row = {"iteration": learner.iteration, "total_steps": learner.total_steps,
+               "train_minutes": round(train_time_s / 60, 2), "success_rate": res["success_rate"],
+               **{p: res["per_pose_success"].get(p, "") for p in ("front", "back", "left", "right")}}
+        with open(self.path, newline="") as f:
+            rows = list(csv.DictReader(f))
+        self._write(rows + [row])
+        return row
+
+
 def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, resume: bool = False,
           init_from: str | None = None, checkpoint_every: int = 50, keep_every: int = 100,
-          progress: bool = True, log=print, reset_std: float | None = None):
+          progress: bool = True, log=print, reset_std: float | None = None, eval_every: int = 0,
+          eval_episodes: int = 100, eval_seed: int = 1234, eval_terrain: str = "flat"):
     """reset_std (with init_from): start the policy's exploration std at this value instead of
     the source's (the std is a trained parameter; a lower one makes training rollouts closer to
-    the deterministic policy that is evaluated)."""
+    the deterministic policy that is evaluated). eval_every > 0: the evaluation protocol on the
+    current policy every that many iterations (`PeriodicEval`, `eval.csv`; its time is not
+    counted as training time)."""
+    if eval_every < 0 or eval_episodes < 1:
+        raise ValueError(f"eval_every {eval_every} / eval_episodes {eval_episodes}; valid: eval_every >= 0 "
+                         "(0 = off), eval_episodes >= 1")
     out = Path(out)
     last = out / "checkpoint_last.pt"
     if resume and last.exists() and reset_std is not None:
@@ -181,6 +238,8 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
                                                  "task": checkpoint._plain(task_cfg),
                                                  "ppo": checkpoint._plain(ppo_cfg)}, indent=1))
     logger = Logger(out, resume, learner.iteration)
+    evaluator = (PeriodicEval(out, method, task_cfg, eval_every, eval_episodes, eval_seed, eval_terrain,
+                              resume, learner.iteration) if eval_every else None)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -201,6 +260,11 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
                 save_checkpoint(learner, method, task_cfg, ppo_cfg, last)
                 if it % keep_every == 0 or it == iterations:
                     save_checkpoint(learner, method, task_cfg, ppo_cfg, out / f"checkpoint_{it:05d}.pt")
+            if evaluator is not None and (it % eval_every == 0 or it == iterations):
+                row = evaluator(learner, logger.train_time_s)
+                log(f"eval it {it} ({row['train_minutes']:.1f} min of training, {row['total_steps']} env steps): "
+                    f"{row['success_rate']:.1f} % (front {row['front']}, back {row['back']}, "
+                    f"left {row['left']}, right {row['right']})")
     finally:
         if bar is not None:
             bar.close()
@@ -222,4 +286,4 @@ def export_weights(src, dst):
     checkpoint.save(dst, d["method"], task_cfg, ppo_cfg, d["state"], weights_only=True)
 
 
-__all__ = ["train", "configs_for", "build", "save_checkpoint", "export_weights"]
+__all__ = ["train", "configs_for", "build", "save_checkpoint", "export_weights", "PeriodicEval"]

@@ -176,3 +176,47 @@ def test_progress_csv_has_each_iteration_once_after_resume(tmp_path):
     acc = EventAccumulator(str(tmp_path / "tb"))
     acc.Reload()
     assert [(e.step, e.value) for e in acc.Scalars("loss")] == [(1, 7.0)]
+
+
+def test_training_time_is_summed_across_a_resume(tmp_path):
+    """progress.csv carries the cumulative iteration time (collection + update), the clock of
+    "within N minutes of training"; a resume continues it from the checkpoint's row."""
+    import csv
+    from ftsr_bench.train import Logger
+    log = Logger(tmp_path, resume=False)
+    for it in range(1, 6):
+        log.log(it, {"time/collection": 1.0, "time/update": 0.5})
+    log.close()
+    log = Logger(tmp_path, resume=True, start_iteration=3)
+    assert log.train_time_s == pytest.approx(4.5)
+    log.log(4, {"time/collection": 2.0, "time/update": 0.0})
+    log.close()
+    rows = list(csv.DictReader(open(tmp_path / "progress.csv")))
+    assert [float(r["time/train_total_s"]) for r in rows] == [1.5, 3.0, 4.5, 6.5]
+
+
+def test_periodic_eval_is_the_protocol_on_the_current_policy(tmp_path):
+    """--eval-every: eval.csv gets one row per evaluation, and its success is what `ftsr-bench
+    eval` reports for the checkpoint of that iteration (same protocol, seed and episodes); a
+    resume keeps the rows up to its checkpoint and appends."""
+    import csv
+    import baselines
+    from ftsr_bench.evaluate import evaluate_checkpoint
+    from ftsr_bench.train import configs_for, train
+    m = baselines.get("ftsr")
+    task_cfg, ppo_cfg = configs_for(m, "wheeled_biped", "mujoco", "flat", 16, 3, 0,
+                                    force_schedule="adaptive", force_scale_start=0.0)
+    kw = dict(progress=False, log=lambda *a: None, eval_every=1, eval_episodes=8, eval_seed=99,
+              checkpoint_every=1)
+    train(m, task_cfg, ppo_cfg, 2, tmp_path, init_from="checkpoints/ftsr_wheeled_biped.pt", **kw)
+    rows = list(csv.DictReader(open(tmp_path / "eval.csv")))
+    assert [int(r["iteration"]) for r in rows] == [1, 2]
+    ref = evaluate_checkpoint(tmp_path / "checkpoint_last.pt", "mujoco", "flat", 8, 99, num_envs=8)
+    assert float(rows[-1]["success_rate"]) == ref["success_rate"] > 0   # the shipped weights rise
+    assert all(float(rows[-1][p]) == ref["per_pose_success"][p] for p in ("front", "back", "left", "right"))
+    progress = list(csv.DictReader(open(tmp_path / "progress.csv")))
+    assert float(rows[-1]["train_minutes"]) == round(float(progress[-1]["time/train_total_s"]) / 60, 2)
+    train(m, task_cfg, ppo_cfg, 3, tmp_path, resume=True, **kw)
+    rows = list(csv.DictReader(open(tmp_path / "eval.csv")))
+    assert [int(r["iteration"]) for r in rows] == [1, 2, 3]
+    assert float(rows[2]["train_minutes"]) >= float(rows[1]["train_minutes"])
