@@ -155,17 +155,17 @@ class Logger:
 
 class PeriodicEval:
     """The evaluation protocol (`evaluate.evaluate`: no assist, all four poses, the deployable
-    policy, deterministic) run on the learner's current policy every `every` iterations, one row
-    per run in `eval.csv` (iteration, env steps, training minutes, success, per pose). Training
+    policy, deterministic) run on the learner's current policy when called (`train` calls it
+    every `eval_every` iterations), one row per run in `eval.csv` (iteration, env steps, training minutes, success, per pose). Training
     statistics do not show it: the assisted population can look steady while the unassisted
     deterministic policy collapses."""
 
     FIELDS = ("iteration", "total_steps", "train_minutes", "success_rate", "front", "back", "left", "right")
 
-    def __init__(self, out: Path, method, task_cfg: TaskConfig, every: int, episodes: int, seed: int,
+    def __init__(self, out: Path, method, task_cfg: TaskConfig, episodes: int, seed: int,
                  terrain: str, resume: bool, start_iteration: int):
         self.path, self.method, self.task_cfg = out / "eval.csv", method, task_cfg
-        self.every, self.episodes, self.seed, self.terrain = every, episodes, seed, terrain
+        self.episodes, self.seed, self.terrain = episodes, seed, terrain
         rows = []
         if resume and self.path.exists():   # keep the rows up to the checkpoint resumed from
             with open(self.path, newline="") as f:
@@ -238,7 +238,7 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
                                                  "task": checkpoint._plain(task_cfg),
                                                  "ppo": checkpoint._plain(ppo_cfg)}, indent=1))
     logger = Logger(out, resume, learner.iteration)
-    evaluator = (PeriodicEval(out, method, task_cfg, eval_every, eval_episodes, eval_seed, eval_terrain,
+    evaluator = (PeriodicEval(out, method, task_cfg, eval_episodes, eval_seed, eval_terrain,
                               resume, learner.iteration) if eval_every else None)
     bar = None
     if progress:
