@@ -94,12 +94,17 @@ def test_routing_gradients_and_student_mse():
     assert losses[-1] < 0.5 * losses[0]
 
 
-def test_resume_is_bit_exact(tmp_path):
-    from ftsr_bench.train import save_checkpoint
+@pytest.mark.parametrize("evaluate_between", [False, True])
+def test_resume_is_bit_exact(tmp_path, evaluate_between):
+    """A resumed learner repeats the next iteration bit for bit; with `evaluate_between` the
+    original also runs a periodic evaluation (`--eval-every`) before it, which must not change it."""
+    from ftsr_bench.train import PeriodicEval, save_checkpoint
     env, a = _small_learner(seed=3)
     a.iterate()
     m = baselines.get("ftsr")
     save_checkpoint(a, m, env.cfg, a.cfg, tmp_path / "c.pt")
+    if evaluate_between:
+        PeriodicEval(tmp_path, m, env.cfg, 4, 5, "flat", False, a.iteration)(a, 0.0)
     s1 = a.iterate()
     w1 = {k: v.clone() for k, v in a.policy.state_dict().items()}
     d, task_cfg, ppo_cfg = checkpoint.load(tmp_path / "c.pt")
