@@ -13,7 +13,7 @@ from pathlib import Path
 import torch
 
 from . import checkpoint
-from .config import TaskConfig
+from .config import POSES, TaskConfig
 from .envs import FallRecoveryVectorEnv
 from .force import ForceGuidanceConfig
 from .learn.config import PPOConfig
@@ -89,6 +89,18 @@ def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
     return TaskConfig(**task_kw), PPOConfig(**ppo_kw)
 
 
+def _replace_csv(path: Path, rows):
+    """Write rows (the header first) to a temporary file, then rename it over `path`."""
+    tmp = path.with_suffix(".csv.tmp")
+    with open(tmp, "w", newline="") as f:
+        csv.writer(f).writerows(rows)
+    tmp.replace(path)
+
+
+def _iteration_time(row: dict) -> float:
+    return float(row.get("time/collection", 0.0)) + float(row.get("time/update", 0.0))
+
+
 class Logger:
     def __init__(self, out: Path, resume: bool, start_iteration: int = 0):
         self.out = out
@@ -124,15 +136,12 @@ class Logger:
             return
         self.fields = rows[0]
         keep = [r for r in rows[1:] if r and int(float(r[0])) <= start_iteration]
-        if keep and "time/train_total_s" in self.fields:
-            self.train_time_s = float(keep[-1][self.fields.index("time/train_total_s")])
-        tmp = self.csv_path.with_suffix(".csv.tmp")
-        with open(tmp, "w", newline="") as f:
-            csv.writer(f).writerows([self.fields, *keep])
-        tmp.replace(self.csv_path)
+        for r in keep:   # the clock restarts from the iterations kept (their own times, in order)
+            self.train_time_s += _iteration_time(dict(zip(self.fields, r)))
+        _replace_csv(self.csv_path, [self.fields, *keep])
 
     def log(self, it: int, stats: dict):
-        self.train_time_s += float(stats.get("time/collection", 0.0)) + float(stats.get("time/update", 0.0))
+        self.train_time_s += _iteration_time(stats)
         stats = {**stats, "time/train_total_s": self.train_time_s}
         row = {"iteration": it, **{k: (float(v) if not isinstance(v, str) else v) for k, v in stats.items()}}
         new = self.fields is None
@@ -156,29 +165,21 @@ class Logger:
 class PeriodicEval:
     """The evaluation protocol (`evaluate.evaluate`: no assist, all four poses, the deployable
     policy, deterministic) run on the learner's current policy when called (`train` calls it
-    every `eval_every` iterations), one row per run in `eval.csv` (iteration, env steps, training minutes, success, per pose). Training
-    statistics do not show it: the assisted population can look steady while the unassisted
-    deterministic policy collapses."""
+    every `eval_every` iterations), one row per run in `eval.csv` (iteration, env steps, training
+    minutes, success, per pose). Training statistics do not show it: the assisted population can
+    look steady while the unassisted deterministic policy collapses."""
 
-    FIELDS = ("iteration", "total_steps", "train_minutes", "success_rate", "front", "back", "left", "right")
+    FIELDS = ("iteration", "total_steps", "train_minutes", "success_rate", *POSES)
 
     def __init__(self, out: Path, method, task_cfg: TaskConfig, episodes: int, seed: int,
                  terrain: str, resume: bool, start_iteration: int):
         self.path, self.method, self.task_cfg = out / "eval.csv", method, task_cfg
         self.episodes, self.seed, self.terrain = episodes, seed, terrain
-        rows = []
+        self.rows = []   # as written, without the header
         if resume and self.path.exists():   # keep the rows up to the checkpoint resumed from
             with open(self.path, newline="") as f:
-                rows = [r for r in csv.DictReader(f) if int(r["iteration"]) <= start_iteration]
-        self._write(rows)
-
-    def _write(self, rows):
-        tmp = self.path.with_suffix(".csv.tmp")
-        with open(tmp, "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=self.FIELDS)
-            w.writeheader()
-            w.writerows(rows)
-        tmp.replace(self.path)
+                self.rows = [r for r in list(csv.reader(f))[1:] if r and int(r[0]) <= start_iteration]
+        _replace_csv(self.path, [self.FIELDS, *self.rows])
 
     def __call__(self, learner, train_time_s: float) -> dict:
         from .evaluate import evaluate
@@ -190,10 +191,9 @@ class PeriodicEval:
                        num_envs=self.episodes, as_teacher=self.method.eval_as_teacher)
         row = {"iteration": learner.iteration, "total_steps": learner.total_steps,
                "train_minutes": round(train_time_s / 60, 2), "success_rate": res["success_rate"],
-               **{p: res["per_pose_success"].get(p, "") for p in ("front", "back", "left", "right")}}
-        with open(self.path, newline="") as f:
-            rows = list(csv.DictReader(f))
-        self._write(rows + [row])
+               **{p: res["per_pose_success"].get(p, "") for p in POSES}}
+        self.rows.append([row[k] for k in self.FIELDS])
+        _replace_csv(self.path, [self.FIELDS, *self.rows])
         return row
 
 

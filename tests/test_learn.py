@@ -194,7 +194,19 @@ def test_config_validation():
     assert standardize(torch.tensor([1.0, 3.0])).tolist() == pytest.approx([-0.7071, 0.7071], abs=1e-3)
 
 
-def test_checkpoints_from_before_the_contact_rules_load_as_trained(tmp_path, monkeypatch):
+def _save_as_before(path, learner, task_cfg, fields):
+    """Save a checkpoint as one written before the config `fields` existed (their keys left out)."""
+    from ftsr_bench.train import save_checkpoint
+    plain = checkpoint._plain
+    def without(c):
+        d = plain(c)
+        return {k: v for k, v in d.items() if k not in fields} if isinstance(d, dict) else d
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(checkpoint, "_plain", without)
+        save_checkpoint(learner, baselines.get("ftsr"), task_cfg, learner.cfg, path)
+
+
+def test_checkpoints_from_before_the_contact_rules_load_as_trained(tmp_path):
     """Checkpoints written before `friction_combine` / `restitution_combine` existed were trained
     with the robot's coefficients applied as is: they load as "robot"; newer ones keep theirs."""
     env, a = _small_learner()
@@ -202,20 +214,13 @@ def test_checkpoints_from_before_the_contact_rules_load_as_trained(tmp_path, mon
     new = tmp_path / "new.pt"
     save_checkpoint(a, baselines.get("ftsr"), env.cfg, a.cfg, new)
     assert checkpoint.load(new)[1].restitution_combine == "average"
-    plain = checkpoint._plain
-    def plain_without_rules(c):
-        d = plain(c)
-        if isinstance(d, dict):
-            d = {k: v for k, v in d.items() if k not in ("friction_combine", "restitution_combine")}
-        return d
-    monkeypatch.setattr(checkpoint, "_plain", plain_without_rules)
     old = tmp_path / "old.pt"
-    save_checkpoint(a, baselines.get("ftsr"), env.cfg, a.cfg, old)
+    _save_as_before(old, a, env.cfg, ("friction_combine", "restitution_combine"))
     cfg = checkpoint.load(old)[1]
     assert (cfg.friction_combine, cfg.restitution_combine) == ("robot", "robot")
 
 
-def test_checkpoints_keep_their_dr_ranges_and_older_ones_load_the_table(tmp_path, monkeypatch):
+def test_checkpoints_keep_their_dr_ranges_and_older_ones_load_the_table(tmp_path):
     """`TaskConfig.dr` round-trips through a checkpoint (ranges back as tuples); a checkpoint
     written before the field existed loads the paper's table, which it was trained with."""
     import dataclasses
@@ -226,13 +231,8 @@ def test_checkpoints_keep_their_dr_ranges_and_older_ones_load_the_table(tmp_path
     path = tmp_path / "dr.pt"
     save_checkpoint(a, baselines.get("ftsr"), dataclasses.replace(env.cfg, dr=narrow), a.cfg, path)
     assert checkpoint.load(path)[1].dr == narrow
-    plain = checkpoint._plain
-    def plain_without_dr(c):
-        d = plain(c)
-        return {k: v for k, v in d.items() if k != "dr"} if isinstance(d, dict) else d
-    monkeypatch.setattr(checkpoint, "_plain", plain_without_dr)
     old = tmp_path / "old.pt"
-    save_checkpoint(a, baselines.get("ftsr"), dataclasses.replace(env.cfg, dr=narrow), a.cfg, old)
+    _save_as_before(old, a, dataclasses.replace(env.cfg, dr=narrow), ("dr",))
     assert checkpoint.load(old)[1].dr == DomainRandomization()
 
 
