@@ -5,11 +5,11 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import io
-import os
 from pathlib import Path
 
 import torch
 
+from .atomic import replacing
 from .config import DomainRandomization, TaskConfig
 from .force import ForceCurriculumConfig, ForceGuidanceConfig
 from .learn.config import PPOConfig
@@ -67,11 +67,8 @@ def save(path, method: str, task_cfg: TaskConfig, ppo_cfg: PPOConfig, learner_st
     buf = io.BytesIO()
     torch.save(d, buf)
     payload = buf.getvalue()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    torch.save({"format": FORMAT, "sha256": hashlib.sha256(payload).hexdigest(), "payload": payload}, tmp)
-    tmp.replace(path)
+    with replacing(path) as tmp:
+        torch.save({"format": FORMAT, "sha256": hashlib.sha256(payload).hexdigest(), "payload": payload}, tmp)
 
 
 def load(path):

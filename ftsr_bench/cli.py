@@ -93,7 +93,7 @@ def build_parser():
     t.add_argument("--force-scale-start", type=_range("force-scale-start", 0.0, 1.0, float), default=1.0,
                    help="adaptive schedule: initial s (e.g. when continuing from an assisted policy)")
     t.add_argument("--adapt-band", type=_band, default=(0.3, 0.5), metavar="LOW,HIGH",
-                   help="adaptive schedule: raise s below LOW, lower it above HIGH (fraction of env-steps above h2)")
+                   help="adaptive schedule: raise s below LOW, lower it above HIGH (of the --adapt-statistic, smoothed)")
     t.add_argument("--pose-curriculum", action="store_true",
                    help="sample the fallen poses the policy still fails more often (weights 1 - success + 0.2)")
     t.add_argument("--assist-dropout", type=_range("assist-dropout", 0.0, 1.0, float), default=0.0,
@@ -103,7 +103,7 @@ def build_parser():
     t.add_argument("--assist-spread", type=_range("assist-spread", 0.0, 1.0, float), default=0.0,
                    help="each assisted episode gets its own time factor max(0, s - SPREAD v), v ~ U(0, 1)")
     t.add_argument("--adapt-statistic", type=_choice("adapt-statistic", ADAPT_STATISTICS),
-                   default="frac_above_h2", help="what --adapt-band applies to")
+                   default="frac_above_h2", help="what --adapt-band applies to: frac_above_h2 (actuated env-steps above h2, all envs) or episode_success (assisted episodes of the rollout that ended above the success height)")
     t.add_argument("--initial-stage", type=_range("initial-stage", 0, 2), default=0,
                    help="stage the reward schedule starts in (when continuing a staged run with --init-from)")
     t.add_argument("--episode-s", type=_range("episode-s", 1.0, 600.0, float), default=None,
@@ -202,11 +202,8 @@ def build_parser():
 
 
 def _write_json(path, obj):
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(obj, indent=1))
-    tmp.replace(path)
+    from .atomic import write_json
+    write_json(path, obj)
 
 
 def main(argv=None):

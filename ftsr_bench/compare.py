@@ -17,11 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-
-def _atomic_write(path: Path, text: str):
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    tmp.write_text(text)
-    tmp.replace(path)
+from . import atomic
 
 
 def run_cell(cell: dict) -> dict:
@@ -48,7 +44,7 @@ def run_cell(cell: dict) -> dict:
              for b in cell["eval_backends"]}
     res = {**{k: cell[k] for k in ("method", "backend", "terrain", "seed", "iterations", "num_envs")},
            "eval": evals}
-    _atomic_write(done, json.dumps(res, indent=1))
+    atomic.write_json(done, res)
     return res
 
 
@@ -83,14 +79,13 @@ def summarize(results, methods, backends, terrains):
 def write_tables(out: Path, rows, terrains):
     fields = ["method", "train_backend", "eval_backend", "terrain", "seeds", "success_rate", "success_rate_std",
               "e_feet", "e_feet_std", "e_smth", "e_smth_std", "e_engy", "e_engy_std"]
-    tmp = out / f"results.csv.tmp{os.getpid()}"
-    with open(tmp, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=fields)
-        w.writeheader()
-        for r in rows:
-            w.writerow(r)
-    tmp.replace(out / "results.csv")
-    _atomic_write(out / "results.json", json.dumps(rows, indent=1))
+    with atomic.replacing(out / "results.csv") as tmp:
+        with open(tmp, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=fields)
+            w.writeheader()
+            for r in rows:
+                w.writerow(r)
+    atomic.write_json(out / "results.json", rows)
     md = ["# Comparison", "", "Mean ± std over seeds; success in %, E_* over successful episodes ('/' if none).",
           "", "## Ablation table (trained and evaluated on the same backend)", ""]
     head = "| method | backend | " + " | ".join(f"{t}: E_succ | E_feet | E_smth | E_engy" for t in terrains) + " | seeds |"
@@ -117,7 +112,7 @@ def write_tables(out: Path, rows, terrains):
             md.append(f"| {r['method']} | {r['train_backend']} | {r['eval_backend']} | {r['terrain']} | "
                       f"{_fmt((r['success_rate'], r['success_rate_std']), 1)} | "
                       + " | ".join(_fmt((r[k], r[k + '_std'])) for k in ("e_feet", "e_smth", "e_engy")) + " |")
-    _atomic_write(out / "results.md", "\n".join(md) + "\n")
+    atomic.write_text(out / "results.md", "\n".join(md) + "\n")
 
 
 def plot_training(out: Path, run_dirs: dict):
@@ -154,10 +149,9 @@ def plot_training(out: Path, run_dirs: dict):
             a.grid(alpha=0.3)
         ax[0].legend(fontsize=7)
         fig.tight_layout()
-        tmp = out / f".{name}.tmp{os.getpid()}.png"
-        fig.savefig(tmp, dpi=110)
+        with atomic.replacing(out / name) as tmp:
+            fig.savefig(tmp, dpi=110)
         plt.close(fig)
-        tmp.replace(out / name)
         paths.append(out / name)
     return paths
 

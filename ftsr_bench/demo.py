@@ -4,9 +4,10 @@ simulator benchmark, writes a short report and prints where everything is. Witho
 checkpoint it runs a short real training instead and says so."""
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
+
+from .atomic import write_json, write_text
 
 CHECKPOINTS = Path(__file__).resolve().parent.parent / "checkpoints"
 SHIPPED = CHECKPOINTS / "ftsr_wheeled_biped.pt"
@@ -61,10 +62,8 @@ def demo(out: Path, quick: bool = False) -> int:
     lines += ["", "## Simulator throughput (this machine)", "", "```", format_table(bench), "```", "",
               f"Video: `{video}`", "", f"Checkpoint: `{ckpt}`", "", f"Demo wall time: {time.time() - t0:.0f} s"]
     report = out / "report.md"
-    tmp = report.with_suffix(".tmp")
-    tmp.write_text("\n".join(lines) + "\n")
-    tmp.replace(report)
-    (out / "results.json").write_text(json.dumps({"eval": results, "warm_start": warm, "bench": bench}, indent=1))
+    write_text(report, "\n".join(lines) + "\n")
+    write_json(out / "results.json", {"eval": results, "warm_start": warm, "bench": bench})
     print("\n".join(lines))
     print(f"\nreport: {report}\nvideo: {video}\nresults: {out / 'results.json'}")
     return 0

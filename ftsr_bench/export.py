@@ -1,11 +1,11 @@
 """Export the deployable student policy (proprioception o_t + history only)."""
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import torch
 
+from .atomic import replacing
 from .evaluate import policy_from_checkpoint
 from .learn.networks import StudentPolicy
 
@@ -18,14 +18,12 @@ def export(checkpoint, fmt: str, out) -> Path:
     n_obs = ac.norm["policy"].mean.shape[0] if ac.normalize else ac.actor[0].in_features - ac.latent
     ex = (torch.zeros(1, n_obs), torch.zeros(1, n_obs * task_cfg.history))
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp{os.getpid()}")
-    if fmt == "torchscript":
-        traced = torch.jit.trace(model, ex)
-        traced.save(str(tmp))
-    else:
-        torch.onnx.export(model, ex, str(tmp), input_names=["obs", "history"], output_names=["action"],
-                          dynamic_axes={"obs": {0: "batch"}, "history": {0: "batch"}, "action": {0: "batch"}},
-                          dynamo=False)
-    tmp.replace(out)
+    with replacing(out) as tmp:
+        if fmt == "torchscript":
+            traced = torch.jit.trace(model, ex)
+            traced.save(str(tmp))
+        else:
+            torch.onnx.export(model, ex, str(tmp), input_names=["obs", "history"], output_names=["action"],
+                              dynamic_axes={"obs": {0: "batch"}, "history": {0: "batch"}, "action": {0: "batch"}},
+                              dynamo=False)
     return out

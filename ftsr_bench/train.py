@@ -3,7 +3,6 @@ periodic atomic checkpoints, exact resume, warm start."""
 from __future__ import annotations
 
 import csv
-import json
 import math
 import sys
 import time
@@ -13,6 +12,7 @@ from pathlib import Path
 import torch
 
 from . import checkpoint
+from .atomic import write_csv, write_json
 from .config import POSES, TaskConfig
 from .envs import FallRecoveryVectorEnv
 from .force import ForceGuidanceConfig
@@ -89,14 +89,6 @@ def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
     return TaskConfig(**task_kw), PPOConfig(**ppo_kw)
 
 
-def _replace_csv(path: Path, rows):
-    """Write rows (the header first) to a temporary file, then rename it over `path`."""
-    tmp = path.with_suffix(".csv.tmp")
-    with open(tmp, "w", newline="") as f:
-        csv.writer(f).writerows(rows)
-    tmp.replace(path)
-
-
 def _iteration_time(row: dict) -> float:
     return float(row.get("time/collection", 0.0)) + float(row.get("time/update", 0.0))
 
@@ -138,7 +130,7 @@ class Logger:
         keep = [r for r in rows[1:] if r and int(float(r[0])) <= start_iteration]
         for r in keep:   # the clock restarts from the iterations kept (their own times, in order)
             self.train_time_s += _iteration_time(dict(zip(self.fields, r)))
-        _replace_csv(self.csv_path, [self.fields, *keep])
+        write_csv(self.csv_path, [self.fields, *keep])
 
     def log(self, it: int, stats: dict):
         self.train_time_s += _iteration_time(stats)
@@ -179,7 +171,7 @@ class PeriodicEval:
         if resume and self.path.exists():   # keep the rows up to the checkpoint resumed from
             with open(self.path, newline="") as f:
                 self.rows = [r for r in list(csv.reader(f))[1:] if r and int(r[0]) <= start_iteration]
-        _replace_csv(self.path, [self.FIELDS, *self.rows])
+        write_csv(self.path, [self.FIELDS, *self.rows])
 
     def __call__(self, learner, train_time_s: float) -> dict:
         from .evaluate import evaluate
@@ -193,7 +185,7 @@ class PeriodicEval:
                "train_minutes": round(train_time_s / 60, 2), "success_rate": res["success_rate"],
                **{p: res["per_pose_success"].get(p, "") for p in POSES}}
         self.rows.append([row[k] for k in self.FIELDS])
-        _replace_csv(self.path, [self.FIELDS, *self.rows])
+        write_csv(self.path, [self.FIELDS, *self.rows])
         return row
 
 
@@ -234,9 +226,8 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
             with torch.no_grad():
                 learner.policy.log_std.fill_(math.log(reset_std))
         log(f"initialized weights from {init_from}" + ("" if reset_std is None else f", policy std {reset_std}"))
-    (out / "config.json").write_text(json.dumps({"method": method.name,
-                                                 "task": checkpoint._plain(task_cfg),
-                                                 "ppo": checkpoint._plain(ppo_cfg)}, indent=1))
+    write_json(out / "config.json", {"method": method.name, "task": checkpoint._plain(task_cfg),
+                                     "ppo": checkpoint._plain(ppo_cfg)})
     logger = Logger(out, resume, learner.iteration)
     evaluator = (PeriodicEval(out, method, task_cfg, eval_episodes, eval_seed, eval_terrain,
                               resume, learner.iteration) if eval_every else None)

@@ -3,11 +3,11 @@ method, backend, time and base height; grids put several runs side by side."""
 from __future__ import annotations
 
 import dataclasses
-import os
 from pathlib import Path
 
 import numpy as np
 
+from .atomic import replacing
 from .config import TaskConfig
 from .task import FallRecoveryTask
 from .terrain import spawn_type_of
@@ -79,14 +79,12 @@ def write_webm(frames, out) -> Path:
     out = Path(out)
     if out.suffix != ".webm":
         raise ValueError(f"video path {str(out)!r} must end in .webm")
-    out.parent.mkdir(parents=True, exist_ok=True)
     h, w = frames[0].shape[:2]
-    tmp = out.with_name(f".{out.stem}.tmp{os.getpid()}.webm")
-    wr = _writer(tmp, w, h)
-    for f in frames:
-        wr.write(np.ascontiguousarray(f[:, :, ::-1]))
-    wr.release()
-    tmp.replace(out)
+    with replacing(out) as tmp:
+        wr = _writer(tmp, w, h)
+        for f in frames:
+            wr.write(np.ascontiguousarray(f[:, :, ::-1]))
+        wr.release()
     return out
 
 
