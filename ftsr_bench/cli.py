@@ -132,10 +132,12 @@ def build_parser():
     t.add_argument("--keep-every", type=_range("keep-every", 1, 100000), default=50)
     t.add_argument("--no-progress", action="store_true")
     t.add_argument("--eval-every", type=_range("eval-every", 0, 100000), default=0,
-                   help="run the evaluation protocol (no assist, all four poses, flat ground) on the current policy every "
-                        "N iterations into OUT/eval.csv, with the training minutes so far (0 = off)")
+                   help="run the evaluation protocol (no assist, all four poses, --eval-terrain) on the current policy "
+                        "every N iterations into OUT/eval.csv, with the training minutes so far (0 = off)")
     t.add_argument("--eval-episodes", type=_range("eval-episodes", 1, 100000), default=100)
     t.add_argument("--eval-seed", type=_range("eval-seed", 0, 2**31 - 1), default=1234)
+    t.add_argument("--eval-terrain", type=_terrain, default="flat",
+                   help="terrain of the --eval-every evaluations (default flat, the headline figure)")
 
     e = sub.add_parser("eval", help="evaluate a checkpoint (no assist, all four poses)")
     e.add_argument("--checkpoint", required=True)
@@ -243,7 +245,8 @@ def _dispatch(args):
         out = args.out or f"runs/{args.method}_{args.robot}_{args.backend}_s{args.seed}"
         train(method, task_cfg, ppo_cfg, args.iterations, Path(out), args.seed, args.resume, args.init_from,
               args.checkpoint_every, args.keep_every, progress=not args.no_progress, reset_std=args.reset_std,
-              eval_every=args.eval_every, eval_episodes=args.eval_episodes, eval_seed=args.eval_seed)
+              eval_every=args.eval_every, eval_episodes=args.eval_episodes, eval_seed=args.eval_seed,
+              eval_terrain=args.eval_terrain)
         return 0
     if args.cmd == "eval":
         from .evaluate import evaluate_checkpoint

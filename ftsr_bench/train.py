@@ -158,10 +158,10 @@ class PeriodicEval:
     """The evaluation protocol (`evaluate.evaluate`: no assist, all four poses, the deployable
     policy, deterministic) run on the learner's current policy when called (`train` calls it
     every `eval_every` iterations), one row per run in `eval.csv` (iteration, env steps, training
-    minutes, success, per pose). Training statistics do not show it: the assisted population can
+    minutes, success, per pose, the terrain evaluated on). Training statistics do not show it: the assisted population can
     look steady while the unassisted deterministic policy collapses."""
 
-    FIELDS = ("iteration", "total_steps", "train_minutes", "success_rate", *POSES)
+    FIELDS = ("iteration", "total_steps", "train_minutes", "success_rate", *POSES, "terrain")
 
     def __init__(self, out: Path, method, task_cfg: TaskConfig, episodes: int, seed: int,
                  terrain: str, resume: bool, start_iteration: int):
@@ -171,6 +171,8 @@ class PeriodicEval:
         if resume and self.path.exists():   # keep the rows up to the checkpoint resumed from
             with open(self.path, newline="") as f:
                 self.rows = [r for r in list(csv.reader(f))[1:] if r and int(r[0]) <= start_iteration]
+            # rows written before the terrain column existed were all on flat ground
+            self.rows = [r + ["flat"] * (len(self.FIELDS) - len(r)) for r in self.rows]
         write_csv(self.path, [self.FIELDS, *self.rows])
 
     def __call__(self, learner, train_time_s: float) -> dict:
@@ -183,7 +185,7 @@ class PeriodicEval:
                        num_envs=self.episodes, as_teacher=self.method.eval_as_teacher)
         row = {"iteration": learner.iteration, "total_steps": learner.total_steps,
                "train_minutes": round(train_time_s / 60, 2), "success_rate": res["success_rate"],
-               **{p: res["per_pose_success"].get(p, "") for p in POSES}}
+               **{p: res["per_pose_success"].get(p, "") for p in POSES}, "terrain": self.terrain}
         self.rows.append([row[k] for k in self.FIELDS])
         write_csv(self.path, [self.FIELDS, *self.rows])
         return row

@@ -23,6 +23,7 @@ def cli(*args, timeout=300):
     (["train", "--num-envs", "0"], "out of range"),
     (["train", "--entropy-coef", "-0.1"], "out of range"),
     (["train", "--eval-every", "-5"], "eval-every -5 out of range"),
+    (["train", "--eval-terrain", "lava"], "unknown terrain 'lava'; valid choices: flat"),
     (["train", "--reset-std", "0.3", "--iterations", "1"], "needs init_from"),
     (["train", "--reset-std", "0.3", "--resume", "--out", "{tmp}"], "does not apply to a resume"),
     (["eval", "--checkpoint", "x.pt", "--episodes", "-3"], "out of range"),

@@ -198,7 +198,7 @@ def test_training_time_is_summed_across_a_resume(tmp_path):
 def test_periodic_eval_is_the_protocol_on_the_current_policy(tmp_path):
     """--eval-every: eval.csv gets one row per evaluation, and its success is what `ftsr-bench
     eval` reports for the checkpoint of that iteration (same protocol, seed and episodes); a
-    resume keeps the rows up to its checkpoint and appends."""
+    resume keeps the rows up to its checkpoint and appends, here on another terrain."""
     import csv
     import baselines
     from ftsr_bench.evaluate import evaluate_checkpoint
@@ -216,7 +216,10 @@ def test_periodic_eval_is_the_protocol_on_the_current_policy(tmp_path):
     assert all(float(rows[-1][p]) == ref["per_pose_success"][p] for p in ("front", "back", "left", "right"))
     progress = list(csv.DictReader(open(tmp_path / "progress.csv")))
     assert float(rows[-1]["train_minutes"]) == round(float(progress[-1]["time/train_total_s"]) / 60, 2)
-    train(m, task_cfg, ppo_cfg, 3, tmp_path, resume=True, **kw)
+    train(m, task_cfg, ppo_cfg, 3, tmp_path, resume=True, eval_terrain="slope", **kw)
     rows = list(csv.DictReader(open(tmp_path / "eval.csv")))
     assert [int(r["iteration"]) for r in rows] == [1, 2, 3]
+    assert [r["terrain"] for r in rows] == ["flat", "flat", "slope"]
+    ref = evaluate_checkpoint(tmp_path / "checkpoint_last.pt", "mujoco", "slope", 8, 99, num_envs=8)
+    assert float(rows[2]["success_rate"]) == ref["success_rate"]
     assert float(rows[2]["train_minutes"]) >= float(rows[1]["train_minutes"])
