@@ -223,3 +223,22 @@ def test_periodic_eval_is_the_protocol_on_the_current_policy(tmp_path):
     ref = evaluate_checkpoint(tmp_path / "checkpoint_last.pt", "mujoco", "slope", 8, 99, num_envs=8)
     assert float(rows[2]["success_rate"]) == ref["success_rate"]
     assert float(rows[2]["train_minutes"]) >= float(rows[1]["train_minutes"])
+
+
+def test_a_resume_keeps_older_eval_rows_and_reads_them_as_flat(tmp_path):
+    """eval.csv written before the terrain column: a resume keeps its rows up to the checkpoint,
+    marked flat (the only terrain those versions evaluated on), and drops the later ones."""
+    import csv
+    import baselines
+    from ftsr_bench.train import PeriodicEval, configs_for
+    m = baselines.get("ftsr")
+    task_cfg, _ = configs_for(m, "wheeled_biped", "mujoco", "flat", 16, 3, 0)
+    old = [["iteration", "total_steps", "train_minutes", "success_rate", "front", "back", "left", "right"],
+           ["50", "614400", "1.5", "2.0", "8.0", "0.0", "0.0", "0.0"],
+           ["100", "1228800", "3.0", "5.0", "20.0", "0.0", "0.0", "0.0"],
+           ["150", "1843200", "4.5", "8.0", "32.0", "0.0", "0.0", "0.0"]]
+    with open(tmp_path / "eval.csv", "w", newline="") as f:
+        csv.writer(f).writerows(old)
+    PeriodicEval(tmp_path, m, task_cfg, 8, 99, "slope", resume=True, start_iteration=100)
+    rows = list(csv.reader(open(tmp_path / "eval.csv")))
+    assert rows == [list(PeriodicEval.FIELDS), old[1] + ["flat"], old[2] + ["flat"]]
