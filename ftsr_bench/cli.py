@@ -8,6 +8,8 @@ import os
 import sys
 from pathlib import Path
 
+from .atomic import write_json
+
 os.environ.setdefault("MUJOCO_GL", "egl")
 # torch threads sleep instead of spinning when they wait: on a 2-core machine shared with
 # MuJoCo threads (or a second job) spinning OpenMP workers slowed updates by 10x or more
@@ -203,11 +205,6 @@ def build_parser():
     return p
 
 
-def _write_json(path, obj):
-    from .atomic import write_json
-    write_json(path, obj)
-
-
 def main(argv=None):
     args = build_parser().parse_args(argv)
     try:
@@ -256,14 +253,14 @@ def _dispatch(args):
                                   restitution_combine=args.restitution_combine)
         print(json.dumps(res, indent=1))
         if args.json:
-            _write_json(args.json, res)
+            write_json(args.json, res)
         return 0
     if args.cmd == "bench-sim":
         from .bench import bench_sim, format_table
         res = bench_sim(args.backend, args.robot, args.num_envs, args.steps, args.terrain)
         print(format_table(res))
         if args.json:
-            _write_json(args.json, res)
+            write_json(args.json, res)
         return 0
     if args.cmd == "render":
         from .video import render_episode
@@ -280,7 +277,7 @@ def _dispatch(args):
         res = run_checks(args.robot)
         print(format_report(res))
         if args.json:
-            _write_json(args.json, res)
+            write_json(args.json, res)
         return 0 if all(r["passed"] for r in res["checks"]) else 1
     if args.cmd == "export":
         from .export import export

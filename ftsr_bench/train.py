@@ -89,6 +89,13 @@ def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
     return TaskConfig(**task_kw), PPOConfig(**ppo_kw)
 
 
+def _rows_up_to(path: Path, iteration: int):
+    """A log's header and its rows up to `iteration` (a resume re-runs the later ones)."""
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    return (rows[0] if rows else None), [r for r in rows[1:] if r and int(float(r[0])) <= iteration]
+
+
 def _iteration_time(row: dict) -> float:
     return float(row.get("time/collection", 0.0)) + float(row.get("time/update", 0.0))
 
@@ -122,12 +129,9 @@ class Logger:
     def _truncate(self, start_iteration):
         """Drop rows logged after the checkpoint a resume starts from (they are re-run), so
         the CSV has each iteration once."""
-        with open(self.csv_path, newline="") as f:
-            rows = list(csv.reader(f))
-        if not rows:
+        self.fields, keep = _rows_up_to(self.csv_path, start_iteration)
+        if self.fields is None:
             return
-        self.fields = rows[0]
-        keep = [r for r in rows[1:] if r and int(float(r[0])) <= start_iteration]
         for r in keep:   # the clock restarts from the iterations kept (their own times, in order)
             self.train_time_s += _iteration_time(dict(zip(self.fields, r)))
         write_csv(self.csv_path, [self.fields, *keep])
@@ -158,8 +162,8 @@ class PeriodicEval:
     """The evaluation protocol (`evaluate.evaluate`: no assist, all four poses, the deployable
     policy, deterministic) run on the learner's current policy when called (`train` calls it
     every `eval_every` iterations), one row per run in `eval.csv` (iteration, env steps, training
-    minutes, success, per pose, the terrain evaluated on). Training statistics do not show it: the assisted population can
-    look steady while the unassisted deterministic policy collapses."""
+    minutes, success, per pose, the terrain evaluated on). Training statistics do not show it:
+    the assisted population can look steady while the unassisted deterministic policy collapses."""
 
     FIELDS = ("iteration", "total_steps", "train_minutes", "success_rate", *POSES, "terrain")
 
@@ -169,10 +173,9 @@ class PeriodicEval:
         self.episodes, self.seed, self.terrain = episodes, seed, terrain
         self.rows = []   # as written, without the header
         if resume and self.path.exists():   # keep the rows up to the checkpoint resumed from
-            with open(self.path, newline="") as f:
-                self.rows = [r for r in list(csv.reader(f))[1:] if r and int(r[0]) <= start_iteration]
             # rows written before the terrain column existed were all on flat ground
-            self.rows = [r + ["flat"] * (len(self.FIELDS) - len(r)) for r in self.rows]
+            _, kept = _rows_up_to(self.path, start_iteration)
+            self.rows = [r + ["flat"] * (len(self.FIELDS) - len(r)) for r in kept]
         write_csv(self.path, [self.FIELDS, *self.rows])
 
     def __call__(self, learner, train_time_s: float) -> dict:

@@ -18,15 +18,15 @@ n = int(sys.argv[3]) if len(sys.argv) > 3 else 4
 seconds = float(sys.argv[4]) if len(sys.argv) > 4 else 3.0
 ac, cfg, _, _ = policy_from_checkpoint(ckpt)
 task = FallRecoveryTask(eval_config(cfg, "mujoco", "flat", n, 5, pose=pose))
-dt = POLICY_DT
+every = int(round(0.1 / POLICY_DT))   # policy steps between printed rows
 obs = task.obs
 print("t (s) | base height (m) | tilt (deg) | heading of the body z axis (deg), per env")
-for k in range(int(round(seconds / dt))):
+for k in range(int(round(seconds / POLICY_DT))):
     obs, *_ = task.step(policy_actions(ac, obs))
-    if k % int(round(0.1 / dt)) == 0:
+    if k % every == 0:
         bz = body_z_axis(task.state.base_quat)
         tilt = np.degrees(np.arccos(np.clip(bz[:, 2], -1, 1)))
         heading = np.degrees(np.arctan2(bz[:, 1], bz[:, 0]))
-        print(f"{(k + 1) * dt:4.1f} | " + " ".join(f"{h:4.2f}" for h in task.height) + " | "
+        print(f"{(k + 1) * POLICY_DT:4.1f} | " + " ".join(f"{h:4.2f}" for h in task.height) + " | "
               + " ".join(f"{a:4.0f}" for a in tilt) + " | " + " ".join(f"{a:5.0f}" for a in heading))
 task.backend.close()
