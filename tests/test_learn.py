@@ -1,4 +1,5 @@
 import dataclasses
+import math
 import pickle
 
 import numpy as np
@@ -177,6 +178,32 @@ def test_bfloat16_update_matches_float32():
     assert steps["bfloat16"][1] == pytest.approx(steps["float32"][1], rel=0.05)
     with pytest.raises(ValueError, match="update_precision"):
         PPOConfig(update_precision="float16")
+
+
+def test_bfloat16_update_reads_rounding_as_no_policy_change():
+    """With the normalizers held during the rollout the policy has not changed before the
+    first step, so the KL there (one minibatch, one epoch: the reported KL is the pre-step
+    one) is zero with float32 and with a bf16 update alike, though bf16's rounding read against
+    the rollout's float32 values is a KL of its own."""
+    env, a = _small_learner(epochs=1, minibatches=1)
+    with torch.no_grad():
+        a.policy.log_std.fill_(math.log(0.1))   # a late-training std: rounding weighs 1 / std^2
+    a.policy.update_normalizers = lambda obs: None
+    b = a.collect()
+    a.compute_advantages(b)
+    start = {k: v.clone() for k, v in a.policy.state_dict().items()}
+    T, N = b["dones"].shape
+    prepared = a.policy.prepare({k: v.reshape(T * N, *v.shape[2:]) for k, v in b["obs"].items()})
+    o = {k: v for k, v in prepared.items() if k != "history"}
+    with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16):
+        mean16, std, _ = a.policy(o)
+    mean32 = b["mean"].reshape(T * N, -1)
+    rounding_kl = float((((mean32 - mean16.float()) ** 2) / (2 * std ** 2)).sum(-1).mean())
+    assert rounding_kl > 1e-6       # what the float32 reference alone would read
+    for prec in ("float32", "bfloat16"):
+        a.policy.load_state_dict(start)
+        a.cfg = dataclasses.replace(a.cfg, update_precision=prec)
+        assert a.update(b)["kl"] < 1e-9, prec
 
 
 def test_every_method_builds():

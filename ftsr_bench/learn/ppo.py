@@ -226,6 +226,8 @@ class PPO:
         old_values, returns, adv = flat(b["values"]), flat(b["returns"]), flat(b["advantages"])
         mb = M // cfg.minibatches
         prepared = self.policy.prepare(obs)
+        if cfg.update_precision != "float32":
+            old_mean, old_logp = self._reference_stats(prepared, actions, old_mean, old_logp)
         stats = {"loss/surrogate": 0.0, "loss/value": 0.0, "loss/entropy": 0.0, "kl": 0.0}
         n_up = 0
         for _ in range(cfg.epochs):
@@ -279,6 +281,22 @@ class PPO:
         v_clip = old_values + torch.clamp(values - old_values, -cfg.clip, cfg.clip)
         value_loss = torch.max((values - returns) ** 2, (v_clip - returns) ** 2).mean(0).sum()
         return surrogate, value_loss, entropy, kl
+
+    @torch.no_grad()
+    def _reference_stats(self, prepared, actions, old_mean, old_logp):
+        """The ratio's and the KL's reference (the rollout's mean and log-probability) moved by
+        the rounding of the update's reduced-precision forward pass. bf16 matmuls give means
+        ~0.005 off the float32 ones the rollout stored; read against the float32 reference that
+        rounding is a KL of ~0.0025 per step (a quarter of desired_kl, measured late in a run),
+        which held the adaptive learning rate down. The offset is measured on the current
+        policy, float32 minus bf16, before any step; what else separates the rollout's values
+        from the current ones (the normalizers' updates during the rollout) is kept."""
+        o = {k: v for k, v in prepared.items() if k != "history"}
+        mean32, std = self.policy.act_mean(o), self.policy.std()   # the actor only: no critics
+        with self._autocast():
+            mean16 = self.policy.act_mean(o).float()
+        return (old_mean + (mean16 - mean32),
+                old_logp + gaussian_logp(actions, mean16, std) - gaussian_logp(actions, mean32, std))
 
     def _autocast(self):
         if self.cfg.update_precision == "bfloat16":
