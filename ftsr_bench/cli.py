@@ -60,7 +60,7 @@ def build_parser():
     from backends import BACKENDS
     from robots import ROBOTS
 
-    from .config import FRICTION_COMBINE, POSES, RESTITUTION_COMBINE
+    from .config import ASSIST_OBSERVERS, FRICTION_COMBINE, POSES, RESTITUTION_COMBINE
     from .evaluate import EVAL_FRICTION_COMBINE, EVAL_RESTITUTION_COMBINE
     from .force import ADAPT_STATISTICS, FORCE_SCHEDULES, WITHDRAW_MODES
     from .learn.config import NETWORK_PRESETS, UPDATE_PRECISIONS
@@ -104,6 +104,9 @@ def build_parser():
                    help="what the time factor s withdraws: scale (Eq. 4) or height (the height the help reaches)")
     t.add_argument("--assist-spread", type=_range("assist-spread", 0.0, 1.0, float), default=0.0,
                    help="each assisted episode gets its own time factor max(0, s - SPREAD v), v ~ U(0, 1)")
+    t.add_argument("--assist-observed", type=_choice("assist-observed", ASSIST_OBSERVERS), default="teacher",
+                   help="who sees the applied assist wrench: teacher (its privileged input, the paper) or "
+                        "critic (the critic state instead; the actor cannot tell how much help it gets)")
     t.add_argument("--adapt-statistic", type=_choice("adapt-statistic", ADAPT_STATISTICS),
                    default="frac_above_h2", help="what --adapt-band applies to: frac_above_h2 (actuated env-steps above h2, all envs) or episode_success (assisted episodes of the rollout that ended above the success height)")
     t.add_argument("--initial-stage", type=_range("initial-stage", 0, 2), default=0,

@@ -15,6 +15,7 @@ FRICTION_COMBINE = RESTITUTION_COMBINE = CONTACT_COMBINE
 GROUND_FRICTION = 1.0   # legged_gym's terrain static friction (the paper's IsaacGym setup)
 GROUND_RESTITUTION = 0.0   # legged_gym's terrain restitution
 ASSIST_MODES = ("guidance", "curriculum", "none")
+ASSIST_OBSERVERS = ("teacher", "critic")   # who sees the applied assist wrench
 
 
 @dataclass(frozen=True)
@@ -86,6 +87,11 @@ class TaskConfig:
     # training: each assisted episode gets its own time factor max(0, s - assist_spread * v),
     # v ~ U(0, 1), in place of s of Eq. 4, so the population spans the levels just below s
     assist_spread: float = 0.0
+    # who observes the applied assist wrench: "teacher" = its six slots of x_t (the paper: the
+    # teacher encoder distils "privileged force parameters"); "critic" = the six slots of x_t are
+    # zero and the wrench is appended to the critic state s_t instead (asymmetric actor-critic:
+    # the actor cannot tell how much help an episode has, the value estimate can)
+    assist_observed: str = "teacher"
     # contact friction from the DR table's robot friction mu ~ U(0.1, 1.7): "average" = the
     # paper's simulator (IsaacGym/PhysX averages the two shapes' coefficients with the ground's
     # 1.0: (mu + 1) / 2 in [0.55, 1.35]); "robot" = mu itself ([0.1, 1.7]; ice at the low end)
@@ -128,6 +134,8 @@ class TaskConfig:
             bad("assist_dropout", self.assist_dropout, "0..1")
         if not 0.0 <= self.assist_spread <= 1.0:
             bad("assist_spread", self.assist_spread, "0..1")
+        if self.assist_observed not in ASSIST_OBSERVERS:
+            bad("assist_observed", self.assist_observed, ", ".join(ASSIST_OBSERVERS))
         if self.friction_combine not in FRICTION_COMBINE:
             bad("friction_combine", self.friction_combine, ", ".join(FRICTION_COMBINE))
         if self.restitution_combine not in RESTITUTION_COMBINE:

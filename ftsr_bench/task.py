@@ -27,7 +27,8 @@ Observation groups (wheeled biped sizes; J joints, L leg joints, F feet):
 
 `s_t` critic state (191 = 187 + 1 + 3): base z minus the ground height at 17 x 11 points
 (x in [-0.8, 0.8], y in [-0.5, 0.5], 0.1 m, base-yaw frame; clipped to [-1, 1.5] m), base
-height (m), true base linear velocity in the body frame (m/s).
+height (m), true base linear velocity in the body frame (m/s). With `assist_observed="critic"`
+the assist wrench's six slots move from x_t (left zero there) to the end of s_t (197).
 
 Student input: the last H = 5 `o_t`, oldest first, zeroed at reset, one frame per step.
 
@@ -42,6 +43,7 @@ Training-only options (`TaskConfig`; the evaluation protocol switches them all o
 | assist_spread    | each assisted episode's time factor max(0, s - spread v), v ~ U(0, 1)    |
 | pose_curriculum  | poses sampled with weight 1 - smoothed success + 0.2                     |
 | initial_stage    | stage the reward schedule starts in (continuing a staged run)            |
+| assist_observed  | "critic": the assist wrench in s_t instead of x_t (the actor cannot see it) |
 """
 from __future__ import annotations
 
@@ -168,7 +170,7 @@ class FallRecoveryTask:
 
     @property
     def critic_dim(self):
-        return len(GRID_X) * len(GRID_Y) + 1 + 3
+        return len(GRID_X) * len(GRID_Y) + 1 + 3 + (6 if self.cfg.assist_observed == "critic" else 0)
 
     @property
     def action_dim(self):
@@ -305,10 +307,13 @@ class FallRecoveryTask:
             (s.joint_pos[ids] - self.q0)[:, self.leg_idx], s.joint_vel[ids] * 0.05, self.action[ids]], -1)
         rel = s.base_pos[ids] - self.spawn[ids]
         rel[:, 2] = self.height[ids]
+        wrench = np.concatenate([self.force[ids] / max(self.cfg.force.f_max, 1e-9),
+                                 self.torque[ids] / max(self.cfg.force.t_max, 1e-9)], -1)
+        critic_sees_wrench = self.cfg.assist_observed == "critic"
         teacher = np.concatenate([
             s.contact_forces[ids].reshape(len(ids), -1) * 0.01, self.height[ids, None], rel, q,
             s.base_lin_vel[ids], s.base_ang_vel[ids] * 0.25,
-            self.force[ids] / max(self.cfg.force.f_max, 1e-9), self.torque[ids] / max(self.cfg.force.t_max, 1e-9)], -1)
+            np.zeros_like(wrench) if critic_sees_wrench else wrench], -1)
         yaw = yaw_of(q)
         gx, gy = _GRID
         cy, sy = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
@@ -316,7 +321,7 @@ class FallRecoveryTask:
         py = s.base_pos[ids, 1:2] + sy * gx + cy * gy
         hmap = np.clip(s.base_pos[ids, 2:3] - self.terrain.height_at(px, py), -1.0, 1.5)
         lin_body = self.lin_body[ids]
-        critic = np.concatenate([hmap, self.height[ids, None], lin_body], -1)
+        critic = np.concatenate([hmap, self.height[ids, None], lin_body] + ([wrench] if critic_sees_wrench else []), -1)
         return {"policy": policy, "teacher": teacher, "critic": critic}
 
     # -- assistance -----------------------------------------------------------------------------

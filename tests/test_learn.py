@@ -206,6 +206,31 @@ def test_bfloat16_update_reads_rounding_as_no_policy_change():
         assert a.update(b)["kl"] < 1e-9, prec
 
 
+def test_a_warm_start_into_a_wider_critic_state_computes_the_sources_values():
+    """The critic state gains the wrench's six inputs (assist_observed="critic"): the warm start
+    copies the source's first-layer columns and zeros the new ones, so on the first observation
+    (the unactuated window: no wrench in either layout) the values are the source's."""
+    from ftsr_bench.train import build, configs_for
+    m = baselines.get("ftsr")
+    learners = {}
+    for who in ("teacher", "critic"):
+        t, p = configs_for(m, "wheeled_biped", "mujoco", "flat", 8, 10, 0, assist_observed=who)
+        learners[who] = build(m, t, p, 0)[1]
+    src, dst = learners["teacher"], learners["critic"]
+    src.policy.update_normalizers(src.obs)
+    dst.load_state_dict({"policy": src.policy.state_dict(), "ppo_config": dataclasses.asdict(src.cfg)},
+                        weights_only_policy=True)
+    assert dst.warm_start_missing == []
+    assert dst.obs["critic"].shape[1] == src.obs["critic"].shape[1] + 6
+    assert torch.all(src.obs["teacher"][:, -6:] == 0)
+    with torch.no_grad():
+        assert torch.allclose(dst.policy.values(dst.obs), src.policy.values(src.obs), atol=1e-6)
+        w = dst.policy.state_dict()
+        first = next(k for k in w if k.startswith("critic") and k.endswith("0.weight"))
+        new = slice(dst.policy.latent + 191, dst.policy.latent + 197)   # inputs [z, s_t, o_t]
+        assert torch.all(w[first][:, new] == 0) and torch.all(w[first][:, -31:] == src.policy.state_dict()[first][:, -31:])
+
+
 def test_every_method_builds():
     for name in baselines.METHODS:
         env, learner = _small_learner(name, num_envs=4)

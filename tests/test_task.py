@@ -103,6 +103,27 @@ def test_scripted_assist_lifts_robot():
     assert np.all(heights["assist"] - heights["none"] >= 0.15), heights
 
 
+def test_assist_wrench_is_observed_by_the_teacher_or_by_the_critic_only():
+    """The applied wrench (Eq. 4 over F_max, T_max) sits in x_t's last six slots by default;
+    with assist_observed="critic" those slots are zero and s_t ends with it instead."""
+    obs = {}
+    for who in ("teacher", "critic"):
+        t = FallRecoveryTask(TaskConfig(num_envs=4, randomize=False, pose="back", assist_observed=who))
+        t.schedule.stage = 1
+        for _ in range(40):        # past the 0.6 s unactuated window: the assist is on
+            o, *_ = t.step(np.zeros((4, 8)))
+        wrench = np.concatenate([t.force / t.cfg.force.f_max, t.torque / t.cfg.force.t_max], -1)
+        assert np.all(wrench[:, 2] > 0.5)              # lifting a robot on its back
+        obs[who] = (o, wrench, t.critic_dim)
+    o, wrench, dim = obs["teacher"]
+    assert dim == 191 and np.allclose(o["teacher"][:, -6:], wrench)
+    o, wrench, dim = obs["critic"]
+    assert dim == 197 and o["critic"].shape == (4, 197)
+    assert np.all(o["teacher"][:, -6:] == 0) and np.allclose(o["critic"][:, -6:], wrench)
+    with pytest.raises(ValueError, match="assist_observed 'actor'.*teacher, critic"):
+        TaskConfig(assist_observed="actor")
+
+
 def test_parallel_api():
     from pettingzoo.test import parallel_api_test
     env = ftsr_bench.make_parallel_env(num_envs=8, episode_s=1.0)

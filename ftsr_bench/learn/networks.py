@@ -57,6 +57,30 @@ def drop_latent_inputs(state: dict, latent_dim: int, z_mean: torch.Tensor) -> di
     return out
 
 
+def widen_critic_inputs(state: dict, own: dict, latent_dim: int) -> dict:
+    """The weights of an ActorCritic whose critic state s_t gained trailing inputs (e.g. the
+    assist wrench with `assist_observed="critic"`), from one trained without them: each
+    critic's first layer (inputs [z, s_t, o_t]) gets zero columns for the new s_t entries and
+    s_t's normalizer its own defaults there, so the critics compute the source's values and
+    the new inputs' weights learn from zero. Other entries are returned as they are."""
+    if "norm.critic.mean" not in state or "norm.critic.mean" not in own:
+        return state
+    old, new = state["norm.critic.mean"].shape[0], own["norm.critic.mean"].shape[0]
+    if new <= old:
+        return state
+    out = dict(state)
+    for k in ("norm.critic.mean", "norm.critic.var"):
+        wide = own[k].clone()
+        wide[:old] = state[k]
+        out[k] = wide
+    cut = latent_dim + old
+    for k, w in state.items():
+        if k.endswith(".0.weight") and k.startswith(("critic.", "critics.")) and k in own:
+            zeros = torch.zeros(w.shape[0], new - old, dtype=w.dtype)
+            out[k] = torch.cat([w[:, :cut], zeros, w[:, cut:]], 1)
+    return out
+
+
 class ActorCritic(nn.Module):
     """Actor on [z, o_t]; critics on [z detached, s_t, o_t]; z from the teacher encoder E_t
     (x_t) for teacher envs and the student encoder E_s (history) for student envs, routed by

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 
 from .config import NETWORK_PRESETS, PPOConfig
-from .networks import ActorCritic, Normalizer, drop_latent_inputs, mlp
+from .networks import ActorCritic, Normalizer, drop_latent_inputs, mlp, widen_critic_inputs
 
 
 HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
@@ -382,12 +382,14 @@ class PPO:
 
     def load_state_dict(self, d, weights_only_policy: bool = False):
         if weights_only_policy:
-            # warm start: every matching tensor is taken; critics the source lacks (e.g. the
-            # cost critics when starting from `walk_pretrain`) keep their fresh initialization
+            # warm start: every matching tensor is taken (a critic state with new trailing inputs
+            # is widened first); critics the source lacks (e.g. the cost critics when starting
+            # from `walk_pretrain`) keep their fresh initialization
             own = self.policy.state_dict()
             src = d["policy"]
             if not self.policy.ts and "teacher_encoder.0.weight" in src:
                 src = drop_latent_inputs(src, int(d["ppo_config"]["latent_dim"]), self._source_latent_mean(d))
+            src = widen_critic_inputs(src, own, self.policy.latent)
             take = {k: v for k, v in src.items() if k in own and own[k].shape == v.shape}
             own.update(take)
             self.policy.load_state_dict(own)
