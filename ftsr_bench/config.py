@@ -57,7 +57,7 @@ class TaskConfig:
     episode_s: float = 20.0
     unactuated_s: float = 0.6
     idle_s: float = 10.0
-    pose: str | None = None              # None: uniform over POSES
+    pose: str | None = None              # None: uniform over POSES; "front+back": over those
     student_fraction: float = 0.25       # last quarter of the envs are students
     randomize: bool = True
     assist: str = "guidance"             # guidance (Eq. 4) | curriculum (HoST) | none
@@ -116,8 +116,10 @@ class TaskConfig:
             terrain_types(self.terrain)
         except ValueError:
             bad("terrain", self.terrain, ", ".join(TERRAIN_NAMES) + ", or types joined by '+'")
-        if self.pose is not None and self.pose not in POSES:
-            bad("pose", self.pose, ", ".join(POSES))
+        if self.pose is not None:
+            parts = self.pose.split("+")
+            if not all(q in POSES for q in parts) or len(set(parts)) != len(parts):
+                bad("pose", self.pose, ", ".join(POSES) + ", or distinct poses joined by '+'")
         if self.assist not in ASSIST_MODES:
             bad("assist", self.assist, ", ".join(ASSIST_MODES))
         if self.force_target not in ("final", "stage"):

@@ -200,7 +200,13 @@ class FallRecoveryTask:
     def _sample_poses(self, ids):
         k = len(ids)
         if self.cfg.pose is not None:
-            return [self.cfg.pose] * k
+            allowed = [POSES.index(q) for q in self.cfg.pose.split("+")]
+            if len(allowed) == 1:
+                return [self.cfg.pose] * k
+            w = None
+            if self.cfg.pose_curriculum:
+                w = self.pose_weights[allowed] / self.pose_weights[allowed].sum()
+            return [POSES[i] for i in self.rng.choice(allowed, size=k, p=w)]
         if self.cfg.balanced_poses:
             return [POSES[i % 4] for i in ids]
         if self.cfg.pose_curriculum:

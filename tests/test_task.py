@@ -145,6 +145,14 @@ def test_bad_config():
         TaskConfig(initial_stage=3)
 
 
+def test_a_subset_of_poses_is_sampled_alone():
+    t = FallRecoveryTask(TaskConfig(num_envs=64, randomize=False, pose="front+back"))
+    counts = np.bincount(t.pose_idx, minlength=4)
+    assert counts[2] == counts[3] == 0 and counts[0] > 16 and counts[1] > 16, counts
+    with pytest.raises(ValueError, match="pose 'front\\+front' is not valid.*joined by"):
+        TaskConfig(pose="front+front")
+
+
 def test_initial_stage_and_adaptive_scale_in_the_task():
     t = FallRecoveryTask(TaskConfig(num_envs=4, randomize=False, pose="back", initial_stage=1, episode_s=1.0,
                                     force=ForceGuidanceConfig(schedule="adaptive", adapt_start=0.5)))

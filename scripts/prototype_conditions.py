@@ -1,0 +1,68 @@
+"""The suite's learner on the conditions of REFERENCE.md's throwaway prototype (the source of
+issue 7's 60-minute bar): no domain randomization, fallen on the back or the front only, motors
+without the torque-speed droop (the prototype had none: its rise was a < 0.5 s kip-up). A
+diagnostic of what the bar's premise transfers to; not a training recipe.
+
+Train (every `ftsr-bench train` flag after `--`; `--eval-every` rows are the full protocol with
+the motors of this process, i.e. without the droop unless --keep-droop):
+    python scripts/prototype_conditions.py train [--keep-dr] [--keep-droop] [--poses front+back] -- ARGS
+Evaluate checkpoints on those conditions (deterministic student, 100 episodes per pose, seed 1234):
+    python scripts/prototype_conditions.py eval [--keep-dr] [--keep-droop] [--poses P] CKPT...
+"""
+import argparse
+import dataclasses
+import os
+import sys
+from pathlib import Path
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+import robots
+
+
+def _conditions(argv):
+    p = argparse.ArgumentParser(prog="prototype_conditions.py")
+    p.add_argument("mode", choices=("train", "eval"))
+    p.add_argument("--keep-dr", action="store_true", help="keep the paper's DR table")
+    p.add_argument("--keep-droop", action="store_true", help="keep the motors' torque-speed line")
+    p.add_argument("--poses", default="front+back", help="fallen poses (joined by '+')")
+    return p.parse_known_args(argv)
+
+
+def _motors_without_droop():
+    """Every robots.get('wheeled_biped') in this process: full effort at any joint speed."""
+    spec = robots.get("wheeled_biped")
+    robots._cache["wheeled_biped"] = dataclasses.replace(
+        spec, velocity_limit=tuple(float("inf") for _ in spec.velocity_limit))
+
+
+def main(argv=None):
+    cond, rest = _conditions(sys.argv[1:] if argv is None else argv)
+    if not cond.keep_droop:
+        _motors_without_droop()
+    import baselines
+    from ftsr_bench import cli
+    from ftsr_bench.config import TaskConfig
+    TaskConfig(pose=cond.poses)   # validates the poses (one-line error)
+    if cond.mode == "eval":
+        from ftsr_bench.evaluate import evaluate, policy_from_checkpoint
+        for ckpt in rest:
+            ac, cfg, _, _ = policy_from_checkpoint(ckpt)
+            per = {p: evaluate(ac, cfg, "mujoco", "flat", 100, 1234, pose=p, num_envs=100,
+                               randomize=cond.keep_dr)["success_rate"] for p in cond.poses.split("+")}
+            print(ckpt, f"{sum(per.values()) / len(per):.1f} %", per, flush=True)
+        return 0
+    from ftsr_bench.train import configs_for, train
+    args = cli.build_parser().parse_args(["train", *[a for a in rest if a != "--"]])
+    method = baselines.get(args.method)
+    task_cfg, ppo_cfg = configs_for(method, args.robot, args.backend, args.terrain, args.num_envs,
+                                    args.iterations, args.seed, cli.train_options(args))
+    task_cfg = dataclasses.replace(task_cfg, pose=cond.poses, randomize=cond.keep_dr)
+    train(method, task_cfg, ppo_cfg, args.iterations, Path(args.out), args.seed, args.resume, args.init_from,
+          args.checkpoint_every, args.keep_every, progress=not args.no_progress, reset_std=args.reset_std,
+          eval_every=args.eval_every, eval_episodes=args.eval_episodes, eval_seed=args.eval_seed,
+          eval_terrain=args.eval_terrain)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
