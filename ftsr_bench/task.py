@@ -43,7 +43,6 @@ Training-only options (`TaskConfig`; the evaluation protocol switches them all o
 | assist_spread    | each assisted episode's time factor max(0, s - spread v), v ~ U(0, 1)    |
 | pose_curriculum  | poses sampled with weight 1 - smoothed success + 0.2                     |
 | initial_stage    | stage the reward schedule starts in (continuing a staged run)            |
-| assist_observed  | "critic": the assist wrench in s_t instead of x_t (the actor cannot see it) |
 """
 from __future__ import annotations
 
