@@ -5,6 +5,9 @@
 """
 from __future__ import annotations
 
+import contextlib
+import dataclasses
+
 from .spec import RobotSpec
 
 ROBOTS = ("wheeled_biped", "g1_23dof")
@@ -23,4 +26,17 @@ def get(name: str) -> RobotSpec:
     return _cache[name]
 
 
-__all__ = ["RobotSpec", "get", "ROBOTS"]
+@contextlib.contextmanager
+def overridden(name: str, **fields):
+    """Diagnostics (e.g. motors without the torque-speed droop): inside the block every
+    `get(name)` of this process returns the spec with these fields replaced; the spec is
+    restored on exit. Environments built inside keep the spec they were built with."""
+    base = get(name)
+    _cache[name] = dataclasses.replace(base, **fields)
+    try:
+        yield _cache[name]
+    finally:
+        _cache[name] = base
+
+
+__all__ = ["RobotSpec", "get", "overridden", "ROBOTS"]

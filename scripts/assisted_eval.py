@@ -1,16 +1,35 @@
 """Success of a checkpoint under a fixed assist scale s (diagnostic for the force schedule;
 the evaluation protocol otherwise, flat MuJoCo, 128 episodes):
-python scripts/assisted_eval.py CHECKPOINT [s ...] [--teacher]"""
+python scripts/assisted_eval.py CHECKPOINT [s ...] [--teacher] [--no-droop] [--effort-scale F]
+--no-droop: motors without the torque-speed line (full effort at any speed); --effort-scale F:
+every effort limit times F (what stronger motors would do with the same weights)."""
+import argparse
 import os
 import sys
 
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+import robots
 from ftsr_bench.evaluate import evaluate, policy_from_checkpoint
 
-teacher = "--teacher" in sys.argv
-args = [a for a in sys.argv[1:] if a != "--teacher"]
-ac, cfg, _, _ = policy_from_checkpoint(args[0])
-for s in [float(x) for x in args[1:]] or [1.0, 0.6, 0.4, 0.2, 0.0]:
-    r = evaluate(ac, cfg, "mujoco", "flat", 128, 123, num_envs=128, as_teacher=teacher, assist_scale=s)
-    print(f"{'teacher' if teacher else 'student'} s={s:.2f} success {r['success_rate']:.0f} % ",
-          {p: f"{v:.0f}" for p, v in r["per_pose_success"].items()}, flush=True)
+p = argparse.ArgumentParser(prog="assisted_eval.py")
+p.add_argument("checkpoint")
+p.add_argument("scales", nargs="*", type=float, default=[1.0, 0.6, 0.4, 0.2, 0.0])
+p.add_argument("--teacher", action="store_true")
+p.add_argument("--no-droop", action="store_true")
+p.add_argument("--effort-scale", type=float, default=1.0)
+args = p.parse_args()
+ac, cfg, _, _ = policy_from_checkpoint(args.checkpoint)
+spec = robots.get(cfg.robot)
+motors = {}
+if args.no_droop:
+    motors["velocity_limit"] = tuple(float("inf") for _ in spec.velocity_limit)
+if args.effort_scale != 1.0:
+    motors["effort_limit"] = tuple(e * args.effort_scale for e in spec.effort_limit)
+label = "teacher" if args.teacher else "student"
+label += "".join(f" {k}" for k in ("no-droop",) if args.no_droop) + (
+    f" effort x{args.effort_scale:g}" if args.effort_scale != 1.0 else "")
+with robots.overridden(cfg.robot, **motors):
+    for s in args.scales:
+        r = evaluate(ac, cfg, "mujoco", "flat", 128, 123, num_envs=128, as_teacher=args.teacher, assist_scale=s)
+        print(f"{label} s={s:.2f} success {r['success_rate']:.0f} % ",
+              {k: f"{v:.0f}" for k, v in r["per_pose_success"].items()}, flush=True)

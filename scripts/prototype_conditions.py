@@ -28,21 +28,24 @@ def _conditions(argv):
     return p.parse_known_args(argv)
 
 
-def _motors_without_droop():
-    """Every robots.get('wheeled_biped') in this process: full effort at any joint speed."""
-    spec = robots.get("wheeled_biped")
-    robots._cache["wheeled_biped"] = dataclasses.replace(
-        spec, velocity_limit=tuple(float("inf") for _ in spec.velocity_limit))
-
-
 def main(argv=None):
     cond, rest = _conditions(sys.argv[1:] if argv is None else argv)
-    if not cond.keep_droop:
-        _motors_without_droop()
+    if cond.keep_droop:
+        return _run(cond, rest)
+    spec = robots.get("wheeled_biped")   # full effort at any joint speed
+    with robots.overridden("wheeled_biped", velocity_limit=tuple(float("inf") for _ in spec.velocity_limit)):
+        return _run(cond, rest)
+
+
+def _run(cond, rest):
     import baselines
     from ftsr_bench import cli
     from ftsr_bench.config import TaskConfig
-    TaskConfig(pose=cond.poses)   # validates the poses (one-line error)
+    try:
+        TaskConfig(pose=cond.poses)
+    except ValueError as e:
+        print(f"prototype_conditions.py: error: {e}", file=sys.stderr)
+        return 2
     if cond.mode == "eval":
         from ftsr_bench.evaluate import evaluate, policy_from_checkpoint
         for ckpt in rest:

@@ -66,3 +66,19 @@ def test_unknown_robot():
     import pytest
     with pytest.raises(ValueError, match="valid choices: wheeled_biped, g1_23dof"):
         robots.get("atlas")
+
+
+def test_an_overridden_spec_is_seen_inside_the_block_and_restored_after():
+    import pytest
+
+    from ftsr_bench.config import TaskConfig
+    from ftsr_bench.task import FallRecoveryTask
+    base = robots.get("wheeled_biped")
+    fast = tuple(float("inf") for _ in base.velocity_limit)
+    with robots.overridden("wheeled_biped", velocity_limit=fast):
+        task = FallRecoveryTask(TaskConfig(num_envs=2, randomize=False))
+        assert task.spec.velocity_limit == fast and np.all(np.isinf(task.backend.act.vmax))
+    assert robots.get("wheeled_biped") is base and base.velocity_limit[0] == 15.0
+    with pytest.raises(RuntimeError), robots.overridden("wheeled_biped", effort_limit=(1.0,) * 8):
+        raise RuntimeError
+    assert robots.get("wheeled_biped") is base
