@@ -234,19 +234,28 @@ def train_options(args):
     return TrainOptions(**{f.name: getattr(args, f.name) for f in dataclasses.fields(TrainOptions)})
 
 
+def train_from_args(args, adjust_task=None):
+    """`ftsr-bench train` from its parsed arguments; `adjust_task` (TaskConfig -> TaskConfig), if
+    given, changes the task before training (diagnostics such as scripts/prototype_conditions.py)."""
+    import baselines
+
+    from .train import configs_for, train
+    method = baselines.get(args.method)
+    task_cfg, ppo_cfg = configs_for(method, args.robot, args.backend, args.terrain, args.num_envs,
+                                    args.iterations, args.seed, train_options(args))
+    if adjust_task is not None:
+        task_cfg = adjust_task(task_cfg)
+    out = args.out or f"runs/{args.method}_{args.robot}_{args.backend}_s{args.seed}"
+    return train(method, task_cfg, ppo_cfg, args.iterations, Path(out), args.seed, args.resume, args.init_from,
+                 args.checkpoint_every, args.keep_every, progress=not args.no_progress, reset_std=args.reset_std,
+                 eval_every=args.eval_every, eval_episodes=args.eval_episodes, eval_seed=args.eval_seed,
+                 eval_terrain=args.eval_terrain)
+
+
 def _dispatch(args):
     import baselines
     if args.cmd == "train":
-        from .train import configs_for, train
-        method = baselines.get(args.method)
-        options = train_options(args)
-        task_cfg, ppo_cfg = configs_for(method, args.robot, args.backend, args.terrain, args.num_envs,
-                                        args.iterations, args.seed, options)
-        out = args.out or f"runs/{args.method}_{args.robot}_{args.backend}_s{args.seed}"
-        train(method, task_cfg, ppo_cfg, args.iterations, Path(out), args.seed, args.resume, args.init_from,
-              args.checkpoint_every, args.keep_every, progress=not args.no_progress, reset_std=args.reset_std,
-              eval_every=args.eval_every, eval_episodes=args.eval_episodes, eval_seed=args.eval_seed,
-              eval_terrain=args.eval_terrain)
+        train_from_args(args)
         return 0
     if args.cmd == "eval":
         from .evaluate import evaluate_checkpoint

@@ -1,7 +1,8 @@
 """The suite's learner on the conditions of REFERENCE.md's throwaway prototype (the source of
 issue 7's 60-minute bar): no domain randomization, fallen on the back or the front only, motors
 without the torque-speed droop (the prototype had none: its rise was a < 0.5 s kip-up). A
-diagnostic of what the bar's premise transfers to; not a training recipe.
+diagnostic of what the bar's premise transfers to; not a training recipe. The motors changed
+are the wheeled biped's (the robot of the bar).
 
 Train (every `ftsr-bench train` flag after `--`; `--eval-every` rows are the full protocol with
 the motors of this process, i.e. without the droop unless --keep-droop):
@@ -13,7 +14,6 @@ import argparse
 import dataclasses
 import os
 import sys
-from pathlib import Path
 
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import robots
@@ -38,7 +38,6 @@ def main(argv=None):
 
 
 def _run(cond, rest):
-    import baselines
     from ftsr_bench import cli
     from ftsr_bench.config import TaskConfig
     try:
@@ -54,18 +53,9 @@ def _run(cond, rest):
                                randomize=cond.keep_dr)["success_rate"] for p in cond.poses.split("+")}
             print(ckpt, f"{sum(per.values()) / len(per):.1f} %", per, flush=True)
         return 0
-    from ftsr_bench.train import configs_for, train
     args = cli.build_parser().parse_args(["train", *[a for a in rest if a != "--"]])
-    method = baselines.get(args.method)
-    task_cfg, ppo_cfg = configs_for(method, args.robot, args.backend, args.terrain, args.num_envs,
-                                    args.iterations, args.seed, cli.train_options(args))
-    task_cfg = dataclasses.replace(task_cfg, pose=cond.poses, randomize=cond.keep_dr)
-    train(method, task_cfg, ppo_cfg, args.iterations, Path(args.out), args.seed, args.resume, args.init_from,
-          args.checkpoint_every, args.keep_every, progress=not args.no_progress, reset_std=args.reset_std,
-          eval_every=args.eval_every, eval_episodes=args.eval_episodes, eval_seed=args.eval_seed,
-          eval_terrain=args.eval_terrain)
+    cli.train_from_args(args, lambda t: dataclasses.replace(t, pose=cond.poses, randomize=cond.keep_dr))
     return 0
-
 
 if __name__ == "__main__":
     sys.exit(main())
