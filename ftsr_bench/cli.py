@@ -253,7 +253,6 @@ def train_from_args(args, adjust_task=None):
 
 
 def _dispatch(args):
-    import baselines
     if args.cmd == "train":
         train_from_args(args)
         return 0

@@ -5,7 +5,6 @@ python scripts/assisted_eval.py CHECKPOINT [s ...] [--teacher] [--no-droop] [--e
 every effort limit times F (what stronger motors would do with the same weights)."""
 import argparse
 import os
-import sys
 
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import robots
@@ -25,9 +24,9 @@ if args.no_droop:
     motors["velocity_limit"] = tuple(float("inf") for _ in spec.velocity_limit)
 if args.effort_scale != 1.0:
     motors["effort_limit"] = tuple(e * args.effort_scale for e in spec.effort_limit)
-label = "teacher" if args.teacher else "student"
-label += "".join(f" {k}" for k in ("no-droop",) if args.no_droop) + (
-    f" effort x{args.effort_scale:g}" if args.effort_scale != 1.0 else "")
+label = ("teacher" if args.teacher else "student") + (" no-droop" if args.no_droop else "")
+if args.effort_scale != 1.0:
+    label += f" effort x{args.effort_scale:g}"
 with robots.overridden(cfg.robot, **motors):
     for s in args.scales:
         r = evaluate(ac, cfg, "mujoco", "flat", 128, 123, num_envs=128, as_teacher=args.teacher, assist_scale=s)

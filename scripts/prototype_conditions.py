@@ -57,5 +57,6 @@ def _run(cond, rest):
     cli.train_from_args(args, lambda t: dataclasses.replace(t, pose=cond.poses, randomize=cond.keep_dr))
     return 0
 
+
 if __name__ == "__main__":
     sys.exit(main())
