@@ -12,6 +12,8 @@ configure or subclass what `ftsr_bench` defines.
 | `force_0p02`         | beta = 0.02                                                       |
 | `no_swr`             | r^w only (no stage-wise rewards), h_cmd = h3                      |
 | `no_teacher_student` | proprioception-only actor-critic                                  |
+| `ppo_force_guidance` | Eq. 4 force applied, no cost critics, proprioception-only actor:  |
+|                      | plain PPO with the decaying assist (REFERENCE.md's prototype)     |
 | `rma_teacher`        | all envs teachers (privileged upper bound)                        |
 | `host`               | HoST: reward-group critics, action rescaler + force curriculum    |
 | `no_force`           | plain PPO, no assistance                                          |
@@ -41,6 +43,10 @@ METHODS = {m.name: m for m in (
     Method("force_0p02", learner={"cost_beta": (0.02, 0.02)}),
     Method("no_swr", task={"single_stage": 2}),
     Method("no_teacher_student", task={"student_fraction": 0.0}, learner={"teacher_student": False}),
+    # both of FTSR's learner parts off at once (the assist and the stage-wise rewards kept):
+    # the recipe of REFERENCE.md's CPU prototype, which stood up faster than FTSR does here
+    Method("ppo_force_guidance", task={"student_fraction": 0.0},
+           learner={"teacher_student": False, "use_costs": False}, learner_class=TaskPPO),
     Method("rma_teacher", task={"student_fraction": 0.0}, eval_as_teacher=True),
     Method("host", task={"assist": "curriculum", "relative_actions": True},
            learner={"use_costs": False, "reward_groups": ("task", "regularization", "style"),

@@ -227,7 +227,9 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
         log(f"resumed from {last} at iteration {learner.iteration}")
     elif init_from:
         d0, _, _ = checkpoint.load(init_from)
-        learner.load_state_dict(d0["state"], weights_only_policy=True)
+        # a weights-only (shipped) checkpoint keeps its learner config at the top level only;
+        # the latent transplant of a proprioception-only learner reads it from the state
+        learner.load_state_dict({"ppo_config": d0["ppo_config"], **d0["state"]}, weights_only_policy=True)
         if reset_std is not None:
             with torch.no_grad():
                 learner.policy.log_std.fill_(math.log(reset_std))

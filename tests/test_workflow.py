@@ -242,3 +242,18 @@ def test_a_resume_keeps_older_eval_rows_and_reads_them_as_flat(tmp_path):
     PeriodicEval(tmp_path, m, task_cfg, 8, 99, "slope", resume=True, start_iteration=100)
     rows = list(csv.reader(open(tmp_path / "eval.csv")))
     assert rows == [list(PeriodicEval.FIELDS), old[1] + ["flat"], old[2] + ["flat"]]
+
+
+def test_a_proprioception_only_method_starts_from_a_shipped_checkpoint(tmp_path):
+    """A shipped (weights-only) checkpoint keeps its learner config outside the learner state;
+    the latent transplant into a proprioception-only learner still finds it, and every actor and
+    reward-critic tensor is taken from the source."""
+    import baselines
+    from ftsr_bench.train import configs_for, train
+    m = baselines.get("ppo_force_guidance")
+    task_cfg, ppo_cfg = configs_for(m, "wheeled_biped", "mujoco", "flat", 8, 1, 0)
+    learner = train(m, task_cfg, ppo_cfg, 1, tmp_path, init_from="checkpoints/walk_pretrain_wheeled_biped.pt",
+                    progress=False, log=lambda *a: None)
+    assert not learner.policy.ts and learner.num_costs == 0
+    assert not [k for k in learner.warm_start_missing if k.startswith(("actor.", "critics.0."))], \
+        learner.warm_start_missing
