@@ -206,16 +206,18 @@ def test_bfloat16_update_reads_rounding_as_no_policy_change():
         assert a.update(b)["kl"] < 1e-9, prec
 
 
-def test_a_warm_start_into_a_wider_critic_state_computes_the_sources_values():
+@pytest.mark.parametrize("normalize", [True, False])
+def test_a_warm_start_into_a_wider_critic_state_computes_the_sources_values(normalize):
     """The critic state gains the wrench's six inputs (assist_observed="critic"): the warm start
     copies the source's first-layer columns and zeros the new ones, so on the first observation
-    (the unactuated window: no wrench in either layout) the values are the source's."""
+    (the unactuated window: no wrench in either layout) the values are the source's, with or
+    without observation normalizers."""
     from ftsr_bench.train import build, configs_for
     m = baselines.get("ftsr")
     learners = {}
     for who in ("teacher", "critic"):
         t, p = configs_for(m, "wheeled_biped", "mujoco", "flat", 8, 10, 0, assist_observed=who)
-        learners[who] = build(m, t, p, 0)[1]
+        learners[who] = build(m, t, dataclasses.replace(p, normalize_obs=normalize), 0)[1]
     src, dst = learners["teacher"], learners["critic"]
     src.policy.update_normalizers(src.obs)
     dst.load_state_dict({"policy": src.policy.state_dict(), "ppo_config": dataclasses.asdict(src.cfg)},

@@ -61,23 +61,28 @@ def widen_critic_inputs(state: dict, own: dict, latent_dim: int) -> dict:
     """The weights of an ActorCritic whose critic state s_t gained trailing inputs (e.g. the
     assist wrench with `assist_observed="critic"`), from one trained without them: each
     critic's first layer (inputs [z, s_t, o_t]) gets zero columns for the new s_t entries and
-    s_t's normalizer its own defaults there, so the critics compute the source's values and
-    the new inputs' weights learn from zero. Other entries are returned as they are."""
-    if "norm.critic.mean" not in state or "norm.critic.mean" not in own:
+    s_t's normalizer (where there is one) its own defaults there, so the critics compute the
+    source's values and the new inputs' weights learn from zero. The widths are read from the
+    first layers (the actor's input [z, o_t] gives o_t's), so it works without normalizers too.
+    Other entries are returned as they are."""
+    firsts = [k for k in state if k.endswith(".0.weight") and k.startswith(("critic.", "critics.")) and k in own]
+    if not firsts or "actor.0.weight" not in state:
         return state
-    old, new = state["norm.critic.mean"].shape[0], own["norm.critic.mean"].shape[0]
-    if new <= old:
+    grow = own[firsts[0]].shape[1] - state[firsts[0]].shape[1]
+    if grow <= 0:
         return state
     out = dict(state)
-    for k in ("norm.critic.mean", "norm.critic.var"):
-        wide = own[k].clone()
-        wide[:old] = state[k]
-        out[k] = wide
-    cut = latent_dim + old
-    for k, w in state.items():
-        if k.endswith(".0.weight") and k.startswith(("critic.", "critics.")) and k in own:
-            zeros = torch.zeros(w.shape[0], new - old, dtype=w.dtype)
-            out[k] = torch.cat([w[:, :cut], zeros, w[:, cut:]], 1)
+    # [z, s_t, o_t]: the new s_t columns go in before o_t, whose width the actor's input shows
+    cut = state[firsts[0]].shape[1] - (state["actor.0.weight"].shape[1] - latent_dim)
+    for k in firsts:
+        w = state[k]
+        out[k] = torch.cat([w[:, :cut], torch.zeros(w.shape[0], grow, dtype=w.dtype), w[:, cut:]], 1)
+    if "norm.critic.mean" in state and "norm.critic.mean" in own:
+        old = state["norm.critic.mean"].shape[0]
+        for k in ("norm.critic.mean", "norm.critic.var"):
+            wide = own[k].clone()
+            wide[:old] = state[k]
+            out[k] = wide
     return out
 
 
