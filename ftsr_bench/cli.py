@@ -128,6 +128,9 @@ def build_parser():
                    help="entropy bonus weight (default: the method preset's, 0.01)")
     t.add_argument("--learning-rate", type=_range("learning-rate", 1e-7, 1.0, float), default=None,
                    help="initial learning rate (default 1e-3; the adaptive-KL rule moves it)")
+    t.add_argument("--desired-kl", type=_range("desired-kl", 1e-4, 1.0, float), default=None,
+                   help="the adaptive-KL rule's target per update (default 0.01, rsl_rl's): the "
+                        "learning rate falls above twice it and rises below half")
     t.add_argument("--out", default=None)
     t.add_argument("--resume", action="store_true")
     t.add_argument("--init-from", default=None)

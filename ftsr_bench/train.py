@@ -51,6 +51,7 @@ class TrainOptions:
     compile_update: bool = False          # torch.compile the PPO minibatch losses
     entropy_coef: float | None = None
     learning_rate: float | None = None    # initial value; the adaptive-KL rule moves it
+    desired_kl: float | None = None       # the adaptive-KL rule's target (PPOConfig.desired_kl)
 
 
 def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
@@ -87,6 +88,8 @@ def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
         ppo_kw.update(entropy_coef=o.entropy_coef)
     if o.learning_rate is not None:
         ppo_kw.update(learning_rate=o.learning_rate)
+    if o.desired_kl is not None:
+        ppo_kw.update(desired_kl=o.desired_kl)
     return TaskConfig(**task_kw), PPOConfig(**ppo_kw)
 
 

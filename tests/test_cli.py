@@ -22,6 +22,7 @@ def cli(*args, timeout=300):
     (["train", "--method", "magic"], "valid choices: ftsr"),
     (["train", "--num-envs", "0"], "out of range"),
     (["train", "--entropy-coef", "-0.1"], "out of range"),
+    (["train", "--desired-kl", "0"], "desired-kl 0.0 out of range"),
     (["train", "--eval-every", "-5"], "eval-every -5 out of range"),
     (["train", "--eval-terrain", "lava"], "unknown terrain 'lava'; valid choices: flat"),
     (["train", "--reset-std", "0.3", "--iterations", "1"], "needs init_from"),
@@ -68,11 +69,11 @@ def test_train_flags_map_onto_train_options():
     from ftsr_bench.train import TrainOptions, configs_for
     parser = build_parser()
     assert train_options(parser.parse_args(["train"])) == TrainOptions()
-    args = parser.parse_args(["train", "--entropy-coef", "0.002", "--learning-rate", "1e-4",
+    args = parser.parse_args(["train", "--entropy-coef", "0.002", "--learning-rate", "1e-4", "--desired-kl", "0.02",
                               "--assist-dropout", "0.3", "--adapt-band", "0.5,0.7", "--episode-s", "6",
                               "--assist-spread", "0.9", "--force-withdraw", "height"])
     task, ppo = configs_for(baselines.get("ftsr"), "wheeled_biped", "mujoco", "mixed", 8, 10, 0,
                             train_options(args))
-    assert (ppo.entropy_coef, ppo.learning_rate) == (0.002, 1e-4)
+    assert (ppo.entropy_coef, ppo.learning_rate, ppo.desired_kl) == (0.002, 1e-4, 0.02)
     assert (task.assist_dropout, task.episode_s, task.force.adapt_low, task.force.adapt_high) == (0.3, 6.0, 0.5, 0.7)
     assert task.assist_spread == 0.9 and task.force.withdraw == "height"

@@ -66,6 +66,7 @@ class PPOConfig:
         check(self.epochs >= 1 and self.minibatches >= 1, "epochs/minibatches",
               (self.epochs, self.minibatches), ">= 1")
         check(self.learning_rate > 0, "learning_rate", self.learning_rate, "> 0")
+        check(self.desired_kl > 0, "desired_kl", self.desired_kl, "> 0")
         check(self.init_std > 0 and self.min_std > 0, "init_std/min_std", (self.init_std, self.min_std), "> 0")
         check(len(self.group_weights) == len(self.reward_groups), "group_weights", self.group_weights,
               "one weight per reward group")
