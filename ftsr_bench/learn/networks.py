@@ -41,6 +41,11 @@ class Normalizer(nn.Module):
         return torch.clamp((x - self.mean) / torch.sqrt(self.var + self.eps), -self.clip, self.clip)
 
 
+def _first_layer_weights(state: dict, heads: tuple) -> list:
+    """The keys of the input layers' weights of the MLPs named by `heads` (e.g. "actor.")."""
+    return [k for k in state if k.endswith(".0.weight") and k.startswith(heads)]
+
+
 def drop_latent_inputs(state: dict, latent_dim: int, z_mean: torch.Tensor) -> dict:
     """The weights of a teacher-student ActorCritic for the same network without the latent
     (`no_teacher_student`), so that the ablation can start from the same checkpoint: the first
@@ -48,9 +53,7 @@ def drop_latent_inputs(state: dict, latent_dim: int, z_mean: torch.Tensor) -> di
     and takes their mean contribution W_z E[z] into its bias, so each unit starts from the
     input it saw on average. The encoders are left out."""
     out = {k: v for k, v in state.items() if not k.startswith(("teacher_encoder.", "student_encoder."))}
-    firsts = [k[:-len(".weight")] for k in state
-              if k.endswith(".0.weight") and k.startswith(("actor.", "critic.", "critics."))]
-    for f in firsts:
+    for f in (k[:-len(".weight")] for k in _first_layer_weights(state, ("actor.", "critic.", "critics."))):
         w, b = state[f + ".weight"], state[f + ".bias"]
         out[f + ".weight"] = w[:, latent_dim:].clone()
         out[f + ".bias"] = b + w[:, :latent_dim] @ z_mean.to(w.dtype)
@@ -65,7 +68,7 @@ def widen_critic_inputs(state: dict, own: dict, latent_dim: int) -> dict:
     source's values and the new inputs' weights learn from zero. The widths are read from the
     first layers (the actor's input [z, o_t] gives o_t's), so it works without normalizers too.
     Other entries are returned as they are."""
-    firsts = [k for k in state if k.endswith(".0.weight") and k.startswith(("critic.", "critics.")) and k in own]
+    firsts = [k for k in _first_layer_weights(state, ("critic.", "critics.")) if k in own]
     if not firsts or "actor.0.weight" not in state:
         return state
     grow = own[firsts[0]].shape[1] - state[firsts[0]].shape[1]
