@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import math
 
 from .spec import RobotSpec
 
@@ -39,4 +40,10 @@ def overridden(name: str, **fields):
         _cache[name] = base
 
 
-__all__ = ["RobotSpec", "get", "overridden", "ROBOTS"]
+def droop_free(spec: RobotSpec) -> dict:
+    """The `overridden` fields of motors without the torque-speed line (full effort at any
+    joint speed): `robots.overridden(name, **robots.droop_free(robots.get(name)))`."""
+    return {"velocity_limit": (math.inf,) * len(spec.velocity_limit)}
+
+
+__all__ = ["RobotSpec", "get", "overridden", "droop_free", "ROBOTS"]

@@ -21,7 +21,7 @@ ac, cfg, _, _ = policy_from_checkpoint(args.checkpoint)
 spec = robots.get(cfg.robot)
 motors = {}
 if args.no_droop:
-    motors["velocity_limit"] = tuple(float("inf") for _ in spec.velocity_limit)
+    motors.update(robots.droop_free(spec))
 if args.effort_scale != 1.0:
     motors["effort_limit"] = tuple(e * args.effort_scale for e in spec.effort_limit)
 label = ("teacher" if args.teacher else "student") + (" no-droop" if args.no_droop else "")

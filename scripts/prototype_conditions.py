@@ -32,8 +32,7 @@ def main(argv=None):
     cond, rest = _conditions(sys.argv[1:] if argv is None else argv)
     if cond.keep_droop:
         return _run(cond, rest)
-    spec = robots.get("wheeled_biped")   # full effort at any joint speed
-    with robots.overridden("wheeled_biped", velocity_limit=tuple(float("inf") for _ in spec.velocity_limit)):
+    with robots.overridden("wheeled_biped", **robots.droop_free(robots.get("wheeled_biped"))):
         return _run(cond, rest)
 
 

@@ -74,8 +74,9 @@ def test_an_overridden_spec_is_seen_inside_the_block_and_restored_after():
     from ftsr_bench.config import TaskConfig
     from ftsr_bench.task import FallRecoveryTask
     base = robots.get("wheeled_biped")
-    fast = tuple(float("inf") for _ in base.velocity_limit)
-    with robots.overridden("wheeled_biped", velocity_limit=fast):
+    fast = robots.droop_free(base)["velocity_limit"]
+    assert len(fast) == len(base.velocity_limit) == 8
+    with robots.overridden("wheeled_biped", **robots.droop_free(base)):
         task = FallRecoveryTask(TaskConfig(num_envs=2, randomize=False))
         assert task.spec.velocity_limit == fast and np.all(np.isinf(task.backend.act.vmax))
     assert robots.get("wheeled_biped") is base and base.velocity_limit[0] == 15.0
