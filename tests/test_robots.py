@@ -74,9 +74,10 @@ def test_an_overridden_spec_is_seen_inside_the_block_and_restored_after():
     from ftsr_bench.config import TaskConfig
     from ftsr_bench.task import FallRecoveryTask
     base = robots.get("wheeled_biped")
-    fast = robots.droop_free(base)["velocity_limit"]
+    no_droop = robots.droop_free(base)
+    fast = no_droop["velocity_limit"]
     assert len(fast) == len(base.velocity_limit) == 8
-    with robots.overridden("wheeled_biped", **robots.droop_free(base)):
+    with robots.overridden("wheeled_biped", **no_droop):
         task = FallRecoveryTask(TaskConfig(num_envs=2, randomize=False))
         assert task.spec.velocity_limit == fast and np.all(np.isinf(task.backend.act.vmax))
     assert robots.get("wheeled_biped") is base and base.velocity_limit[0] == 15.0
