@@ -17,6 +17,8 @@ RANDOMIZABLE = {
     "kp_scale": (),          # multiplies kp of every leg joint
     "kd_scale": (),          # multiplies kd of every joint
     "motor_strength": (),    # multiplies every motor torque before the torque-speed clip
+    "velocity_limit_scale": (),  # multiplies every motor's no-load speed (where the torque-speed
+                                 # line reaches zero torque); 1 = the robot's motors
 }
 
 
@@ -74,7 +76,8 @@ class Actuators:
         self.kd = np.tile(self.kd0, (n, 1))
         self.strength = np.ones((n, 1))
         self.effort = spec.arr("effort_limit")
-        self.vmax = spec.arr("velocity_limit")
+        self.vmax0 = spec.arr("velocity_limit")
+        self.vmax = np.tile(self.vmax0, (n, 1))
         self.wheel_mask = spec.wheel_mask
         self.q_target = np.tile(spec.arr("default_joint_pos"), (n, 1))
         self.v_target = np.zeros((n, spec.num_joints))
@@ -92,6 +95,8 @@ class Actuators:
             self.kd[ids] = self.kd0 * np.asarray(params["kd_scale"])[:, None]
         if "motor_strength" in params:
             self.strength[ids, 0] = params["motor_strength"]
+        if "velocity_limit_scale" in params:
+            self.vmax[ids] = self.vmax0 * np.asarray(params["velocity_limit_scale"])[:, None]
 
 
 def check_params(params, n_ids):

@@ -211,7 +211,7 @@ class MujocoBackend:
             if v is not None:
                 d["model"][f] = np.array(v)
         a = self.act
-        d["act"] = {"kp": a.kp.copy(), "kd": a.kd.copy(), "strength": a.strength.copy(),
+        d["act"] = {"kp": a.kp.copy(), "kd": a.kd.copy(), "strength": a.strength.copy(), "vmax": a.vmax.copy(),
                     "torque": a.torque.copy(), "q_target": a.q_target.copy(), "v_target": a.v_target.copy()}
         return d
 

@@ -104,6 +104,9 @@ def build_parser():
                    help="what the time factor s withdraws: scale (Eq. 4) or height (the height the help reaches)")
     t.add_argument("--assist-spread", type=_range("assist-spread", 0.0, 1.0, float), default=0.0,
                    help="each assisted episode gets its own time factor max(0, s - SPREAD v), v ~ U(0, 1)")
+    t.add_argument("--assist-motor-speed", type=_range("assist-motor-speed", 0.0, 100.0, float), default=0.0,
+                   metavar="K", help="motor headroom as help: each assisted episode's no-load motor speeds "
+                                     "x (1 + K s_ep), so the torque-speed droop returns as the help comes off")
     t.add_argument("--assist-observed", type=_choice("assist-observed", ASSIST_OBSERVERS), default="teacher",
                    help="who sees the applied assist wrench: teacher (its privileged input, the paper) or "
                         "critic (the critic state instead; the actor cannot tell how much help it gets)")

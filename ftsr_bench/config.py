@@ -87,6 +87,11 @@ class TaskConfig:
     # training: each assisted episode gets its own time factor max(0, s - assist_spread * v),
     # v ~ U(0, 1), in place of s of Eq. 4, so the population spans the levels just below s
     assist_spread: float = 0.0
+    # training: motor headroom as part of the help. Each assisted episode's motors get their
+    # no-load speeds times 1 + assist_motor_speed * s_ep (s_ep: the episode's time factor, with
+    # the spread), so the torque-speed droop (robots.spec velocity_limit) comes back as s falls;
+    # unassisted (dropout) episodes and the evaluation protocol have the robot's own motors
+    assist_motor_speed: float = 0.0
     # who observes the applied assist wrench: "teacher" = its six slots of x_t (the paper: the
     # teacher encoder distils "privileged force parameters"); "critic" = the six slots of x_t are
     # zero and the wrench is appended to the critic state s_t instead (asymmetric actor-critic:
@@ -136,6 +141,8 @@ class TaskConfig:
             bad("assist_dropout", self.assist_dropout, "0..1")
         if not 0.0 <= self.assist_spread <= 1.0:
             bad("assist_spread", self.assist_spread, "0..1")
+        if not 0.0 <= self.assist_motor_speed <= 100.0:
+            bad("assist_motor_speed", self.assist_motor_speed, "0..100")
         if self.assist_observed not in ASSIST_OBSERVERS:
             bad("assist_observed", self.assist_observed, ", ".join(ASSIST_OBSERVERS))
         if self.friction_combine not in FRICTION_COMBINE:

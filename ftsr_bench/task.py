@@ -41,6 +41,7 @@ Training-only options (`TaskConfig`; the evaluation protocol switches them all o
 | stagger_start    | first episodes start at a random step (desynchronized resets)            |
 | assist_dropout   | fraction of episodes with no assistance at all                           |
 | assist_spread    | each assisted episode's time factor max(0, s - spread v), v ~ U(0, 1)    |
+| assist_motor_speed | K: each assisted episode's motor no-load speeds x (1 + K s_ep)         |
 | pose_curriculum  | poses sampled with weight 1 - smoothed success + 0.2                     |
 | initial_stage    | stage the reward schedule starts in (continuing a staged run)            |
 """
@@ -273,6 +274,12 @@ class FallRecoveryTask:
         # assist spread: the episodes span the levels between s - spread and s, so the ones just
         # below the level the policy still needs are always there to learn from
         self.assist_offset[ids] = self.rng.random(k) if c.assist_spread > 0 else 0.0
+        if c.assist_motor_speed > 0:
+            # motor headroom comes off with the force: the droop of the torque-speed line is what
+            # turned a policy that rose from its back in 100 % of trials without it into 5 %
+            # (README, "Where the 60-minute bar comes from"); s_ep is fixed for the episode
+            self.backend.randomize(ids, {"velocity_limit_scale": 1.0 + c.assist_motor_speed
+                                         * self.episode_force_scale(ids)})
         self.action[ids] = self.last_action[ids] = self.last_last_action[ids] = 0.0
         self.last_qvel[ids] = 0.0
         self.force[ids] = self.torque[ids] = 0.0
@@ -338,9 +345,7 @@ class FallRecoveryTask:
             f, t = self.curriculum.wrench(self.proj_g[:, 2])
         else:
             h_cmd = self.schedule.heights[-1] if c.force_target == "final" else self.schedule.h_cmd
-            scale = self.force_scale
-            if c.assist_spread > 0:
-                scale = np.maximum(0.0, scale - c.assist_spread * self.assist_offset)
+            scale = self.episode_force_scale(np.arange(n), include_dropout=False)
             f, t = assist_wrench(self.height, np.full(n, h_cmd), self.state.base_quat, self.iteration, c.force,
                                  scale=scale)
         off = (self.t < self.unactuated_steps) | ~self.assist_on
@@ -466,6 +471,15 @@ class FallRecoveryTask:
         if self.adaptive is not None:
             return self.adaptive.scale
         return time_factor(self.iteration, self.cfg.force.t_tag)
+
+    def episode_force_scale(self, ids, include_dropout=True):
+        """Each env's own time factor: s, less the assist spread's max(0, s - spread v); 0 for
+        unassisted (dropout) episodes unless include_dropout is False (Eq. 4 zeroes their
+        wrench elsewhere)."""
+        s = np.full(len(ids), self.force_scale)
+        if self.cfg.assist_spread > 0:
+            s = np.maximum(0.0, s - self.cfg.assist_spread * self.assist_offset[ids])
+        return np.where(self.assist_on[ids], s, 0.0) if include_dropout else s
 
     def end_rollout(self, iteration: int | None = None) -> dict:
         """Called by the learner after each rollout: stage decision and rollout statistics."""

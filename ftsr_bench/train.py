@@ -44,6 +44,7 @@ class TrainOptions:
     pose_curriculum: bool = False
     assist_dropout: float = 0.0
     assist_spread: float = 0.0
+    assist_motor_speed: float = 0.0       # K: assisted episodes' no-load motor speeds x (1 + K s_ep)
     assist_observed: str = "teacher"      # who sees the assist wrench (TaskConfig.assist_observed)
     friction_combine: str = "average"     # DR contact friction rule (TaskConfig.friction_combine)
     restitution_combine: str = "average"  # DR contact restitution rule (TaskConfig.restitution_combine)
@@ -72,7 +73,8 @@ def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
     task_kw = dict(robot=robot, backend=backend, terrain=terrain, num_envs=num_envs, seed=seed,
                    force=force, curriculum=curriculum, stagger_start=True,
                    initial_stage=o.initial_stage, pose_curriculum=o.pose_curriculum,
-                   assist_dropout=o.assist_dropout, assist_spread=o.assist_spread, assist_observed=o.assist_observed,
+                   assist_dropout=o.assist_dropout, assist_spread=o.assist_spread,
+                   assist_motor_speed=o.assist_motor_speed, assist_observed=o.assist_observed,
                    friction_combine=o.friction_combine, restitution_combine=o.restitution_combine)
     if o.episode_s is not None:   # shorter episodes: more resets, i.e. more get-up attempts per step
         # (the lying-idle limit stays 10 s: a 3 s limit ended slow rises as failures)

@@ -24,6 +24,24 @@ def test_motor_torque_speed_line():
     assert np.isclose(motor_limit(np.array([[30.0]]), np.array([[7.5]]), effort, vmax)[0, 0], 30.0)
 
 
+def test_velocity_limit_scale_moves_each_envs_torque_speed_line():
+    """`velocity_limit_scale` multiplies the no-load speed of the chosen envs' motors only: at
+    7.5 rad/s a 15 rad/s leg motor has half its 120 N m left, one scaled x3 (45 rad/s) 5/6."""
+    import robots
+    from backends.base import Actuators, check_params
+    spec = robots.get("wheeled_biped")
+    act = Actuators(spec, 3)
+    act.randomize(np.array([1]), {"velocity_limit_scale": np.array([3.0])})
+    assert np.allclose(act.vmax[[0, 2]], spec.arr("velocity_limit"))
+    assert np.allclose(act.vmax[1], 3.0 * spec.arr("velocity_limit"))
+    leg = spec.arr("velocity_limit") == 15.0
+    qd = np.where(leg, 7.5, 0.0) * np.ones((3, 1))
+    tau = motor_limit(np.full((3, spec.num_joints), 500.0), qd, spec.arr("effort_limit"), act.vmax)
+    assert np.allclose(tau[0, leg], 60.0) and np.allclose(tau[2, leg], 60.0)
+    assert np.allclose(tau[1, leg], 100.0)
+    check_params({"velocity_limit_scale": np.ones(2)}, 2)   # a known parameter, one per env
+
+
 def test_pd_single_joint_matches_analytic():
     """A fixed-base hinge driven by the shared actuation function at 200 Hz follows the
     damped-oscillator solution of I qdd = kp (q* - q) - kd qd."""

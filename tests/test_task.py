@@ -244,6 +244,31 @@ def test_assist_spread_gives_each_episode_its_own_level_below_s():
         TaskConfig(assist_spread=-0.1)
 
 
+def test_assist_motor_speed_gives_assisted_episodes_headroom_that_comes_off_with_s():
+    """With assist_motor_speed K each assisted episode's motors have no-load speeds x (1 + K s_ep),
+    s_ep its own time factor (spread included); unassisted (dropout) episodes have the robot's."""
+    cfg = TaskConfig(num_envs=128, randomize=False, pose="back", unactuated_s=0.0, assist_spread=0.5,
+                     assist_dropout=0.25, assist_motor_speed=3.0,
+                     force=ForceGuidanceConfig(schedule="adaptive", adapt_start=0.6))
+    task = FallRecoveryTask(cfg)
+    act, v0 = task.backend.act, task.backend.act.vmax0
+    s_ep = np.maximum(0.0, 0.6 - 0.5 * task.assist_offset)
+    on = task.assist_on
+    assert 0 < (~on).sum() < 64
+    assert np.allclose(act.vmax[on], v0 * (1 + 3.0 * s_ep[on])[:, None])
+    assert np.allclose(act.vmax[~on], v0)
+    assert np.allclose(task.episode_force_scale(np.arange(128)), np.where(on, s_ep, 0.0))
+    # the help's force uses the same per-episode levels
+    _, _, _, _, info = task.step(np.zeros((128, 8)))
+    assert np.all(info["force"][~on] == 0) and np.all(info["force"][on & (s_ep > 0), 2] > 0)
+    # at s = 0 a fresh episode has the robot's own motors
+    task.adaptive.scale = 0.0
+    task._reset(np.arange(128))
+    assert np.allclose(act.vmax, v0)
+    with pytest.raises(ValueError, match="assist_motor_speed"):
+        TaskConfig(assist_motor_speed=-1.0)
+
+
 def test_dr_friction_follows_the_papers_combine_rule():
     """The DR table's robot friction mu ~ U(0.1, 1.7) reaches the contact as (mu + 1) / 2 (PhysX's
     average against legged_gym's ground, the paper's simulator) by default, as mu with "robot"."""
