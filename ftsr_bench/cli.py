@@ -134,6 +134,8 @@ def build_parser():
     t.add_argument("--desired-kl", type=_range("desired-kl", 1e-4, 1.0, float), default=None,
                    help="the adaptive-KL rule's target per update (default 0.01, rsl_rl's): the "
                         "learning rate falls above twice it and rises below half")
+    t.add_argument("--max-std", type=_range("max-std", 0.05, 7.0, float), default=None,
+                   help="cap on the policy std (log std projected after every optimizer step; default none)")
     t.add_argument("--out", default=None)
     t.add_argument("--resume", action="store_true")
     t.add_argument("--init-from", default=None)

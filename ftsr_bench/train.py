@@ -53,6 +53,7 @@ class TrainOptions:
     entropy_coef: float | None = None
     learning_rate: float | None = None    # initial value; the adaptive-KL rule moves it
     desired_kl: float | None = None       # the adaptive-KL rule's target (PPOConfig.desired_kl)
+    max_std: float | None = None          # cap on the policy std (PPOConfig.max_std)
 
 
 def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
@@ -92,6 +93,8 @@ def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
         ppo_kw.update(learning_rate=o.learning_rate)
     if o.desired_kl is not None:
         ppo_kw.update(desired_kl=o.desired_kl)
+    if o.max_std is not None:
+        ppo_kw.update(max_std=o.max_std)
     return TaskConfig(**task_kw), PPOConfig(**ppo_kw)
 
 

@@ -158,6 +158,25 @@ def test_std_cannot_go_negative_or_underflow():
     assert torch.all(a.policy.std() >= a.cfg.min_std - 1e-7)
 
 
+def test_max_std_projects_the_std_after_each_step_and_none_leaves_it():
+    """With max_std the policy std is projected onto the cap after every optimizer step (a
+    log std of log 0.5 is at 0.3 after one update, or a little below where a step lowered it
+    past the cap); without it one update (Adam, lr 1e-3, a few minibatch steps) moves the log
+    std by hundredths, nowhere near 0.3."""
+    for cap, check in ((0.3, lambda s: bool(torch.all(s <= 0.3 + 1e-6) and torch.all(s > 0.29))),
+                       (None, lambda s: bool(torch.all(s > 0.45)))):
+        env, a = _small_learner(max_std=cap)
+        with torch.no_grad():
+            a.policy.log_std.fill_(math.log(0.5))
+        b = a.collect()
+        a.compute_advantages(b)
+        stats = a.update(b)
+        assert check(a.policy.std().detach()), (cap, a.policy.std())
+        assert stats["policy_std"] == pytest.approx(float(a.policy.std().mean()))
+    with pytest.raises(ValueError, match="max_std"):
+        PPOConfig(max_std=0.01)
+
+
 def test_bfloat16_update_matches_float32():
     """The bf16 update (autocast matmuls) takes nearly the same step as float32 on one batch."""
     env, a = _small_learner(epochs=1, minibatches=1)

@@ -33,6 +33,9 @@ class PPOConfig:
     shared_critic: bool = False         # one critic trunk with a value head per critic (CPU speed)
     init_std: float = 1.0
     min_std: float = 0.05
+    # cap on the policy std (None: none but the network's e^2): log_std is projected onto
+    # log(max_std) after every optimizer step, so the gradient that would lower it still acts
+    max_std: float | None = None
     normalize_obs: bool = True
     # FTSR
     # one per constraint (C1 force, C2 torque). The paper uses 0.001 at 8000 iterations x 4000
@@ -68,6 +71,8 @@ class PPOConfig:
         check(self.learning_rate > 0, "learning_rate", self.learning_rate, "> 0")
         check(self.desired_kl > 0, "desired_kl", self.desired_kl, "> 0")
         check(self.init_std > 0 and self.min_std > 0, "init_std/min_std", (self.init_std, self.min_std), "> 0")
+        check(self.max_std is None or self.max_std >= self.min_std, "max_std", self.max_std,
+              f"None or >= min_std ({self.min_std})")
         check(len(self.group_weights) == len(self.reward_groups), "group_weights", self.group_weights,
               "one weight per reward group")
         check(self.update_precision in UPDATE_PRECISIONS, "update_precision", self.update_precision,

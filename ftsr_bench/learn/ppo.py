@@ -253,6 +253,9 @@ class PPO:
                 # clip the RL parameters only: E_s keeps gradients of its own MSE step
                 torch.nn.utils.clip_grad_norm_(self.rl_params, cfg.max_grad_norm)
                 self.optimizer.step()
+                if cfg.max_std is not None:    # projection, not a clamp in the forward pass
+                    with torch.no_grad():
+                        self.policy.log_std.clamp_(max=math.log(cfg.max_std))
                 stats["loss/surrogate"] += surrogate.item()
                 stats["loss/value"] += value_loss.item()
                 stats["loss/entropy"] += entropy.item()
