@@ -345,7 +345,7 @@ class FallRecoveryTask:
             f, t = self.curriculum.wrench(self.proj_g[:, 2])
         else:
             h_cmd = self.schedule.heights[-1] if c.force_target == "final" else self.schedule.h_cmd
-            scale = self.episode_force_scale(np.arange(n), include_dropout=False)
+            scale = self.episode_force_scale(np.arange(n))
             f, t = assist_wrench(self.height, np.full(n, h_cmd), self.state.base_quat, self.iteration, c.force,
                                  scale=scale)
         off = (self.t < self.unactuated_steps) | ~self.assist_on
@@ -472,14 +472,13 @@ class FallRecoveryTask:
             return self.adaptive.scale
         return time_factor(self.iteration, self.cfg.force.t_tag)
 
-    def episode_force_scale(self, ids, include_dropout=True):
+    def episode_force_scale(self, ids):
         """Each env's own time factor: s, less the assist spread's max(0, s - spread v); 0 for
-        unassisted (dropout) episodes unless include_dropout is False (Eq. 4 zeroes their
-        wrench elsewhere)."""
+        unassisted (dropout) episodes."""
         s = np.full(len(ids), self.force_scale)
         if self.cfg.assist_spread > 0:
             s = np.maximum(0.0, s - self.cfg.assist_spread * self.assist_offset[ids])
-        return np.where(self.assist_on[ids], s, 0.0) if include_dropout else s
+        return np.where(self.assist_on[ids], s, 0.0)
 
     def end_rollout(self, iteration: int | None = None) -> dict:
         """Called by the learner after each rollout: stage decision and rollout statistics."""
