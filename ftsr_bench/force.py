@@ -27,7 +27,7 @@ from .rotations import body_y_axis, body_z_axis
 
 FORCE_SCHEDULES = ("time", "adaptive")
 WITHDRAW_MODES = ("scale", "height")
-ADAPT_STATISTICS = ("frac_above_h2", "episode_success")
+ADAPT_STATISTICS = ("frac_above_h2", "episode_success", "assisted_frac_above_h2")
 
 
 @dataclass(frozen=True)
@@ -45,7 +45,9 @@ class ForceGuidanceConfig:
     adapt_low: float = 0.3
     adapt_start: float = 1.0    # initial s (e.g. lower when continuing from an assisted policy)
     # the statistic the band applies to: "frac_above_h2" (actuated env-steps above h2) or
-    # "episode_success" (assisted episodes of the rollout that ended above h_succ)
+    # "episode_success" (assisted episodes of the rollout that ended above h_succ) or
+    # "assisted_frac_above_h2" (the first, over the assisted episodes' env-steps only: with assist
+    # dropout the unassisted envs, lying, would otherwise hold the statistic down)
     adapt_statistic: str = "frac_above_h2"
     # what the time factor s withdraws: "scale" = the wrench's magnitude (Eq. 4 as written);
     # "height" = the height the help reaches: Eq. 4 with s = 1 and h_cmd replaced by

@@ -149,6 +149,7 @@ class FallRecoveryTask:
         self.torque = np.zeros((n, 3))
         self.history = np.zeros((n, cfg.history, self.obs_dim))
         self._stats = np.zeros(4)  # sum(h > h1), sum(h > h2), sum |F|, count
+        self._stats_helped = np.zeros(2)  # the assisted episodes' sum(h > h2), count
         self.pose_idx = np.zeros(n, dtype=np.int64)
         self.assist_on = np.ones(n, dtype=bool)
         self.assist_offset = np.zeros(n)       # per-episode v of assist_spread: s_env = max(0, s - spread v)
@@ -414,6 +415,8 @@ class FallRecoveryTask:
         act = self.t > self.unactuated_steps
         self._stats += (np.sum(act & (self.height > h1)), np.sum(act & (self.height > h2)),
                         np.linalg.norm(self.force[act], axis=-1).sum(), np.sum(act))
+        helped = act & self.assist_on
+        self._stats_helped += (np.sum(helped & (self.height > h2)), np.sum(helped))
         # observations of every env at the state reached (final obs for done envs)
         obs = self._observe(np.arange(n))
         done = terminated | truncated
@@ -486,6 +489,8 @@ class FallRecoveryTask:
         s1, s2, fsum, cnt = self._stats
         cnt = max(cnt, 1)
         stats = {"frac_above_h1": s1 / cnt, "frac_above_h2": s2 / cnt, "mean_force": fsum / cnt}
+        hs, hc = self._stats_helped   # NaN when no assisted env-step was actuated (the CSV keeps the column)
+        stats["assisted_frac_above_h2"] = float(hs / hc) if hc > 0 else float("nan")
         if self._stats[3] > 0:   # a rollout entirely inside the unactuated window says nothing
             self.schedule.update(stats["frac_above_h1"], stats["frac_above_h2"], stats["mean_force"])
             # the first episodes (all started lying at once, cut short by stagger_start) say
@@ -493,6 +498,9 @@ class FallRecoveryTask:
             if self.adaptive is not None and not self.in_first_episode.any():
                 if c.force.adapt_statistic == "frac_above_h2":
                     self.adaptive.update(stats["frac_above_h2"])
+                elif c.force.adapt_statistic == "assisted_frac_above_h2":
+                    if self._stats_helped[1] > 0:
+                        self.adaptive.update(stats["assisted_frac_above_h2"])
                 elif self._ep_stats[0] > 0:     # fraction of assisted episodes that ended standing
                     self.adaptive.update(self._ep_stats[1] / self._ep_stats[0])
         if self._ep_stats[0] > 0:
@@ -504,13 +512,14 @@ class FallRecoveryTask:
         stats["stage"] = self.stage
         stats.update({f"pose_success/{p}": float(v) for p, v in zip(POSES, self.pose_success)})
         self._stats[:] = 0.0
+        self._stats_helped[:] = 0.0
         if iteration is not None:
             self.iteration = iteration
         return stats
 
     _BUFFERS = ("t", "idle", "action", "last_action", "last_last_action", "last_qvel", "commands",
                 "force", "torque", "history", "_stats", "pose_idx", "pose_success", "assist_on",
-                "assist_offset", "_ep_stats", "_ep_stats_off", "in_first_episode")
+                "assist_offset", "_ep_stats", "_ep_stats_off", "in_first_episode", "_stats_helped")
 
     def full_state(self) -> dict:
         """The whole simulation + task state (for exact resume), numpy arrays as torch tensors."""

@@ -269,6 +269,32 @@ def test_assist_motor_speed_gives_assisted_episodes_headroom_that_comes_off_with
         TaskConfig(assist_motor_speed=-1.0)
 
 
+def test_assisted_frac_above_h2_counts_only_the_assisted_episodes_steps():
+    """frac_above_h2 is over every actuated env-step; assisted_frac_above_h2 over those of the
+    assisted episodes only, so dropout episodes (lying) do not hold the adaptive band down.
+    Standing resets put every robot above h2 = 0.60 m; the dropout envs are then laid low by
+    hand (their height read as 0.1 m) to separate the two."""
+    cfg = TaskConfig(num_envs=64, randomize=False, standing_reset=True, unactuated_s=0.0,
+                     assist_dropout=0.5, force=ForceGuidanceConfig(schedule="adaptive",
+                     adapt_statistic="assisted_frac_above_h2", adapt_low=0.3, adapt_high=0.5))
+    task = FallRecoveryTask(cfg)
+    off = ~task.assist_on
+    assert 10 < off.sum() < 54
+    real_refresh = task._refresh_derived
+    def lay_low():                # the dropout envs' height read as if lying
+        real_refresh()
+        task.height[off] = 0.1
+    task._refresh_derived = lay_low
+    task.in_first_episode[:] = False   # the band acts from the first rollout here
+    task.step(np.zeros((64, 8)))       # (the laid-low envs end as fallen; counted before their reset)
+    stats = task.end_rollout(1)
+    assert stats["frac_above_h2"] <= 1 - off.mean() + 1e-9
+    assert stats["assisted_frac_above_h2"] == 1.0
+    assert task.adaptive.scale == pytest.approx(1.0 - cfg.force.adapt_step)   # withdrawn: 1.0 > 0.5
+    quiet = task.end_rollout(2)                    # no step since: no assisted env-step counted
+    assert np.isnan(quiet["assisted_frac_above_h2"])
+
+
 def test_dr_friction_follows_the_papers_combine_rule():
     """The DR table's robot friction mu ~ U(0.1, 1.7) reaches the contact as (mu + 1) / 2 (PhysX's
     average against legged_gym's ground, the paper's simulator) by default, as mu with "robot"."""
