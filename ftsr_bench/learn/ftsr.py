@@ -60,6 +60,7 @@ class TaskPPO(PPO):
                       "height/mean": self._height_sum / n, "success_proxy": self._succ_sum / n,
                       "force/mean_N": rollout["mean_force"], "stage": rollout["stage"],
                       "frac_above_h1": rollout["frac_above_h1"], "frac_above_h2": rollout["frac_above_h2"],
+                      "assisted_frac_above_h2": rollout["assisted_frac_above_h2"],
                       "force/scale": self.task.force_scale})
         stats.update({k: v for k, v in rollout.items()
                       if k.startswith("pose_success/") or k.endswith("_episode_success")})
