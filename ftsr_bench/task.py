@@ -257,8 +257,10 @@ class FallRecoveryTask:
         pos[:, 2] += z
         vel = r.uniform(-dr.base_vel, dr.base_vel, size=(k, 2, 3)) * (not c.standing_reset)
         self.backend.reset(ids, pos, quat, joints, vel[:, 0], vel[:, 1], np.zeros((k, self.J)))
+        # one randomize call per reset: the DR draws (in their order) and the motor headroom
+        params = {}
         if c.randomize:
-            self.backend.randomize(ids, {
+            params.update({
                 "friction": contact_friction(r.uniform(*dr.friction, k), c.friction_combine),
                 "restitution": contact_restitution(r.uniform(*dr.restitution, k), c.restitution_combine),
                 "base_mass_offset": r.uniform(*dr.base_mass, k),
@@ -279,8 +281,9 @@ class FallRecoveryTask:
             # motor headroom comes off with the force: the droop of the torque-speed line is what
             # turned a policy that rose from its back in 100 % of trials without it into 5 %
             # (README, "Where the 60-minute bar comes from"); s_ep is fixed for the episode
-            self.backend.randomize(ids, {"velocity_limit_scale": 1.0 + c.assist_motor_speed
-                                         * self.episode_force_scale(ids)})
+            params["velocity_limit_scale"] = 1.0 + c.assist_motor_speed * self.episode_force_scale(ids)
+        if params:
+            self.backend.randomize(ids, params)
         self.action[ids] = self.last_action[ids] = self.last_last_action[ids] = 0.0
         self.last_qvel[ids] = 0.0
         self.force[ids] = self.torque[ids] = 0.0
