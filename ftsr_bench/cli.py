@@ -136,6 +136,12 @@ def build_parser():
                         "learning rate falls above twice it and rises below half")
     t.add_argument("--max-std", type=_range("max-std", 0.05, 7.0, float), default=None,
                    help="cap on the policy std (log std projected after every optimizer step; default none)")
+    t.add_argument("--self-imitation", type=_range("self-imitation", 0.0, 100.0, float), default=0.0, metavar="COEF",
+                   help="self-imitation: the actor is also pulled (weight COEF) toward its actions in the training "
+                        "episodes that got up unassisted (default 0 = off)")
+    t.add_argument("--self-imitation-max-scale", type=_range("self-imitation-max-scale", 0.0, 1.0, float),
+                   default=0.0, metavar="S",
+                   help="with --self-imitation: episodes whose help level s_ep was at most S count too (default 0)")
     t.add_argument("--out", default=None)
     t.add_argument("--resume", action="store_true")
     t.add_argument("--init-from", default=None)

@@ -432,6 +432,10 @@ class FallRecoveryTask:
             info["final_obs"]["history"] = final_hist.reshape(len(done_ids), -1)
             info["final_ids"] = done_ids
             info["final_height"] = self.height[done_ids].copy()
+            # what a learner needs to pick episodes to imitate: each one's help level at its end
+            # and whether it was one of the first (staggered, cut-short) episodes
+            info["final_assist_scale"] = self.episode_force_scale(done_ids)
+            info["final_first_episode"] = self.in_first_episode[done_ids].copy()
             if not c.standing_reset:
                 ok = self._track_poses(done_ids, info["final_height"])
                 helped = self.assist_on[done_ids]   # episodes that had assistance

@@ -54,6 +54,8 @@ class TrainOptions:
     learning_rate: float | None = None    # initial value; the adaptive-KL rule moves it
     desired_kl: float | None = None       # the adaptive-KL rule's target (PPOConfig.desired_kl)
     max_std: float | None = None          # cap on the policy std (PPOConfig.max_std)
+    self_imitation: float = 0.0           # c_I of the self-imitation loss (PPOConfig.imitation_coef; 0 = off)
+    self_imitation_max_scale: float = 0.0 # help level up to which an episode counts (PPOConfig.imitation_max_scale)
 
 
 def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
@@ -95,6 +97,7 @@ def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
         ppo_kw.update(desired_kl=o.desired_kl)
     if o.max_std is not None:
         ppo_kw.update(max_std=o.max_std)
+    ppo_kw.update(imitation_coef=o.self_imitation, imitation_max_scale=o.self_imitation_max_scale)
     return TaskConfig(**task_kw), PPOConfig(**ppo_kw)
 
 

@@ -49,6 +49,16 @@ class PPOConfig:
     student_lr: float = 1e-3
     reward_groups: tuple[str, ...] = () # HoST: one critic per reward group
     group_weights: tuple[float, ...] = ()
+    # self-imitation (learn/imitation.py): c_I of L_imit, added to every PPO minibatch; 0 = off.
+    # Kept are the training episodes that ended above the success height with a help level
+    # (the episode's s_ep at its end) of at most imitation_max_scale, minus the unactuated window,
+    # up to imitation_tail steps after first reaching the success height
+    imitation_coef: float = 0.0
+    imitation_max_scale: float = 0.0
+    imitation_capacity: int = 20000     # samples (FIFO)
+    imitation_batch: int = 512          # replayed samples per minibatch
+    imitation_min_samples: int = 256    # no loss before the replay holds this many
+    imitation_tail: int = 50            # steps kept after the first above the success height (1 s)
     device: str = "cpu"
     torch_threads: int = 0              # 0: all cores
     # matmuls of the update's forward/backward passes in bfloat16 (torch.autocast; weights,
@@ -73,6 +83,12 @@ class PPOConfig:
         check(self.init_std > 0 and self.min_std > 0, "init_std/min_std", (self.init_std, self.min_std), "> 0")
         check(self.max_std is None or self.max_std >= self.min_std, "max_std", self.max_std,
               f"None or >= min_std ({self.min_std})")
+        check(self.imitation_coef >= 0, "imitation_coef", self.imitation_coef, ">= 0 (0 = off)")
+        check(0 <= self.imitation_max_scale <= 1, "imitation_max_scale", self.imitation_max_scale, "[0, 1]")
+        check(self.imitation_capacity >= 1 and self.imitation_batch >= 1 and self.imitation_min_samples >= 1
+              and self.imitation_tail >= 0, "imitation_capacity/batch/min_samples/tail",
+              (self.imitation_capacity, self.imitation_batch, self.imitation_min_samples, self.imitation_tail),
+              ">= 1 (tail >= 0)")
         check(len(self.group_weights) == len(self.reward_groups), "group_weights", self.group_weights,
               "one weight per reward group")
         check(self.update_precision in UPDATE_PRECISIONS, "update_precision", self.update_precision,

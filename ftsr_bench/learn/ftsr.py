@@ -11,18 +11,61 @@ and the iteration counter of the force schedule.
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 from ..rewards import REWARD_GROUPS
+from .imitation import EpisodeTraces, SuccessReplay, history_windows, imitation_loss
 from .ppo import PPO, standardize
 
 
 class TaskPPO(PPO):
-    """PPO on the fall-recovery task: logs every reward term, drives stage and force schedule."""
+    """PPO on the fall-recovery task: logs every reward term, drives stage and force schedule;
+    with `imitation_coef` > 0, self-imitation of its own (nearly) unassisted rises."""
 
     def __init__(self, vec_env, cfg, seed=0):
         self.task = vec_env.task
         super().__init__(vec_env, cfg, seed)
+        self.traces = self.replay = None
+        if cfg.imitation_coef > 0:
+            groups = {k: self.dims[k] for k in ("policy", "teacher") if k in self.dims}
+            self.history_len = self.dims["history"] // self.dims["policy"] if "history" in self.dims else 0
+            self.traces = EpisodeTraces(self.num_envs, self.task.max_steps, groups, self.action_dim)
+            replay_dims = dict(groups, **({"history": self.dims["history"]} if self.history_len else {}))
+            self.replay = SuccessReplay(cfg.imitation_capacity, replay_dims, self.action_dim)
+        self._kept = 0
         self._reset_logs()
+
+    # -- self-imitation (learn/imitation.py) ---------------------------------------------------
+    def _on_transition(self, obs, actions, info):
+        if self.traces is not None:
+            self.traces.record(obs, actions, self._t(info["height"]))
+
+    def _keep_episode(self, i: int):
+        """Env i's finished episode into the replay: from the end of the unactuated window to
+        imitation_tail steps after its first step above the success height."""
+        obs, actions, height = self.traces.take(i)
+        above = torch.nonzero(height > self.task.spec.success_height).squeeze(-1)
+        start = self.task.unactuated_steps
+        end = min(len(height), int(above[0]) + 1 + self.cfg.imitation_tail) if len(above) else 0
+        if end <= start:
+            return
+        samples = {k: v[start:end] for k, v in obs.items()}
+        if self.history_len:
+            samples["history"] = history_windows(obs["policy"], self.history_len)[start:end]
+        samples["is_student"] = self.obs["is_student"][i].expand(end - start)   # fixed per env
+        self.replay.add(samples, actions[start:end])
+        self._kept += 1
+
+    def auxiliary_loss(self):
+        cfg = self.cfg
+        if self.replay is None or len(self.replay) < cfg.imitation_min_samples:
+            return None
+        obs, actions = self.replay.sample(cfg.imitation_batch)
+        o = self.policy.prepare(obs)
+        o.pop("history", None)
+        with self._autocast():
+            mean = self.policy.act_mean(o)
+        return cfg.imitation_coef * imitation_loss(mean.float(), self.policy.std(), actions)
 
     def _reset_logs(self):
         self._term_sums = {}
@@ -49,6 +92,13 @@ class TaskPPO(PPO):
 
     def _on_episode_end(self, info, ids):
         self._ep_heights.extend(info["final_height"].tolist())
+        if self.traces is not None:
+            keep = ((info["final_height"] > self.task.spec.success_height)
+                    & (info["final_assist_scale"] <= self.cfg.imitation_max_scale + 1e-9)
+                    & ~info["final_first_episode"])
+            for j in np.flatnonzero(keep):
+                self._keep_episode(int(ids[j]))
+            self.traces.clear(torch.as_tensor(ids))
 
     def iterate(self):
         self.task.iteration = self.iteration    # the time schedule s = clip(1 - it / t_tag)
@@ -64,6 +114,11 @@ class TaskPPO(PPO):
                       "force/scale": self.task.force_scale})
         stats.update({k: v for k, v in rollout.items()
                       if k.startswith("pose_success/") or k.endswith("_episode_success")})
+        if self.replay is not None:   # every iteration, so progress.csv has the columns from row 1
+            stats.setdefault("loss/auxiliary", 0.0)
+            stats.update({"imitation/kept_episodes": self._kept, "imitation/replay_episodes": self.replay.episodes,
+                          "imitation/replay_samples": len(self.replay)})
+            self._kept = 0
         if self.task.curriculum is not None:
             stats["force/curriculum_N"] = self.task.curriculum.force
             stats["force/rescale"] = self.task.curriculum.rescale
@@ -73,12 +128,17 @@ class TaskPPO(PPO):
     def state_dict(self):
         d = super().state_dict()
         d["task"] = self.task.state_dict()
+        if self.replay is not None:   # exact resume: the running episodes' traces too
+            d["imitation"] = {"traces": self.traces.state_dict(), "replay": self.replay.state_dict()}
         return d
 
     def load_state_dict(self, d, weights_only_policy=False):
         super().load_state_dict(d, weights_only_policy)
         if not weights_only_policy:
             self.task.load_state_dict(d["task"])
+            if self.replay is not None and "imitation" in d:
+                self.traces.load_state_dict(d["imitation"]["traces"])
+                self.replay.load_state_dict(d["imitation"]["replay"])
 
 
 class FTSR(TaskPPO):

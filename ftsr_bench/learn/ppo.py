@@ -9,7 +9,7 @@ One iteration (math in one place):
   advantage (hook):            A = sum_g w_g std(A_g)   (std: standardized over the buffer)
   clipped surrogate:           L_pi = -E[min(rho A, clip(rho, 1 - eps, 1 + eps) A)]
   clipped value loss:          L_V = E[max((V - R)^2, (V_old + clip(V - V_old, -eps, eps) - R)^2)]
-  loss:                        L_pi + c_V sum_k L_V,k - c_H H[pi]
+  loss:                        L_pi + c_V sum_k L_V,k - c_H H[pi]  (+ a hook's auxiliary loss)
   adaptive learning rate:      closed-form Gaussian KL; KL > 2 kl* -> lr / 1.5, KL < kl*/2 -> lr * 1.5
 """
 from __future__ import annotations
@@ -152,6 +152,7 @@ class PPO:
             a = mean + std * torch.randn_like(mean)
             logp = gaussian_logp(a, mean, std)
             nobs, reward, term, trunc, info = self.env.step(self._env_action(a))
+            self._on_transition(obs, a, info)
             r = self._rewards(reward, info)
             c = self._costs(info)
             nxt = self._groups(nobs, info)
@@ -186,6 +187,9 @@ class PPO:
         out = {k: (torch.stack(v) if k != "obs" and v[0] is not None else v) for k, v in buf.items()}
         out["obs"] = {k: torch.stack([o[k] for o in buf["obs"]]) for k in buf["obs"][0]}
         return out
+
+    def _on_transition(self, obs, actions, info):
+        """Each step, before the episode-end handling: the observations acted on and the actions."""
 
     def _on_step(self, info):
         pass
@@ -248,6 +252,10 @@ class PPO:
                     for g in self.optimizer.param_groups:
                         g["lr"] = self.lr
                 loss = surrogate + cfg.value_coef * value_loss - cfg.entropy_coef * entropy
+                aux = self.auxiliary_loss()
+                if aux is not None:
+                    loss = loss + aux
+                    stats["loss/auxiliary"] = stats.get("loss/auxiliary", 0.0) + aux.item()
                 self.optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 # clip the RL parameters only: E_s keeps gradients of its own MSE step
@@ -266,6 +274,10 @@ class PPO:
         stats["learning_rate"] = self.lr
         stats["policy_std"] = float(self.policy.std().mean().detach())
         return stats
+
+    def auxiliary_loss(self):
+        """Hook: a loss added to each minibatch's PPO loss (None: none)."""
+        return None
 
     def minibatch_losses(self, o, actions, old_logp, old_mean, old_std, adv, old_values, returns):
         """-> surrogate, value loss (summed over critics), entropy, KL(old || new) of one minibatch."""

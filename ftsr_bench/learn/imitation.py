@@ -1,0 +1,127 @@
+"""Success replay for self-imitation (Oh et al., 2018, "Self-Imitation Learning", in its
+filtered form): the training policy's own episodes that got up with (almost) no help are kept,
+and the actor is pulled toward the actions it took in them.
+
+    L_imit = c_I E_{(o, a) ~ D} [ 1/2 sum_j ((a_j - mu_j(o)) / sigma_j)^2 ]    (sigma detached)
+
+the mean part of -log pi(a | o) over D, the replayed samples. SIL weights each sample by
+max(R - V(s), 0); here the weight is 1 for every sample of a kept episode and 0 otherwise,
+the episode's success (end height above the success height) standing in for R > V. Why:
+unassisted rises appear in training rollouts once in tens of iterations (~1 % of the
+unassisted episodes near the help's floor), and PPO's one-pass use of them did not keep
+what was found (README: 13 % unassisted at 32 minutes, 0 % three minutes later).
+
+What is stored per env while an episode runs (`EpisodeTraces`): the observation groups the
+actor reads (the policy observation and the teacher's privileged input; the student history
+is rebuilt from the policy observations, exactly as the task builds it: the last H frames,
+zeros before the episode's first), the sampled action, the base height after the step. An
+episode is kept from the end of its unactuated window to `tail` steps after it first reached
+the success height (the rise and the catch, not the standing that follows).
+"""
+from __future__ import annotations
+
+import torch
+
+
+class EpisodeTraces:
+    """Per-env trace of the running episode, (N, max_len, ...) tensors, written one step at a
+    time; `take(i)` returns env i's trace so far and `clear(ids)` starts new ones."""
+
+    def __init__(self, num_envs: int, max_len: int, dims: dict, action_dim: int):
+        self.max_len = max_len
+        self.obs = {k: torch.zeros(num_envs, max_len, d) for k, d in dims.items()}
+        self.actions = torch.zeros(num_envs, max_len, action_dim)
+        self.height = torch.zeros(num_envs, max_len)
+        self.length = torch.zeros(num_envs, dtype=torch.long)
+
+    def record(self, obs: dict, actions, height):
+        """One step of every env: the observation the action was taken on, the action, the
+        height after it. Steps past max_len (not expected: episodes end at max_steps) are dropped."""
+        rows = torch.nonzero(self.length < self.max_len).squeeze(-1)
+        pos = self.length[rows]
+        for k, buf in self.obs.items():
+            buf[rows, pos] = obs[k][rows]
+        self.actions[rows, pos] = actions[rows]
+        self.height[rows, pos] = height[rows]
+        self.length[rows] += 1
+
+    def take(self, i: int):
+        n = int(self.length[i])
+        return {k: v[i, :n] for k, v in self.obs.items()}, self.actions[i, :n], self.height[i, :n]
+
+    def clear(self, ids):
+        self.length[ids] = 0
+
+    def state_dict(self):
+        return {"obs": self.obs, "actions": self.actions, "height": self.height, "length": self.length}
+
+    def load_state_dict(self, d):
+        for k in self.obs:
+            self.obs[k].copy_(d["obs"][k])
+        for k in ("actions", "height", "length"):
+            getattr(self, k).copy_(d[k])
+
+
+def history_windows(policy_obs, history_len: int):
+    """(L, D) policy observations of one episode -> (L, H D) student histories: row t holds
+    frames t - H + 1 .. t, oldest first, zeros before the episode's first (the task's rule)."""
+    L, D = policy_obs.shape
+    padded = torch.cat([policy_obs.new_zeros(history_len - 1, D), policy_obs], 0)
+    return padded.unfold(0, history_len, 1).transpose(1, 2).reshape(L, history_len * D)
+
+
+class SuccessReplay:
+    """FIFO of (observation groups, action) samples from kept episodes, capacity samples."""
+
+    def __init__(self, capacity: int, dims: dict, action_dim: int):
+        self.capacity = capacity
+        self.obs = {k: torch.zeros(capacity, d) for k, d in dims.items()}
+        self.obs["is_student"] = torch.zeros(capacity, dtype=torch.bool)
+        self.actions = torch.zeros(capacity, action_dim)
+        self.size = 0
+        self.head = 0           # next row to write
+        self.episodes = 0       # kept episodes so far
+
+    def __len__(self):
+        return self.size
+
+    def add(self, obs: dict, actions):
+        """Append one episode's samples (rows of equal length), overwriting the oldest."""
+        n = actions.shape[0]
+        if n == 0:
+            return
+        if n > self.capacity:   # keep its last `capacity` samples
+            obs, actions, n = {k: v[-self.capacity:] for k, v in obs.items()}, actions[-self.capacity:], self.capacity
+        rows = (self.head + torch.arange(n)) % self.capacity
+        for k, buf in self.obs.items():
+            buf[rows] = obs[k]
+        self.actions[rows] = actions
+        self.head = int((self.head + n) % self.capacity)
+        self.size = min(self.capacity, self.size + n)
+        self.episodes += 1
+
+    def sample(self, batch: int):
+        """A uniform batch (with replacement; torch's global generator, saved with the learner)."""
+        idx = torch.randint(self.size, (batch,))
+        return {k: v[idx] for k, v in self.obs.items()}, self.actions[idx]
+
+    def state_dict(self):
+        # clones: torch.save writes a view's whole storage (the full capacity)
+        return {"obs": {k: v[:self.size].clone() for k, v in self.obs.items()}, "actions": self.actions[:self.size].clone(),
+                "head": self.head, "episodes": self.episodes}
+
+    def load_state_dict(self, d):
+        n = d["actions"].shape[0]
+        for k, buf in self.obs.items():
+            buf[:n] = d["obs"][k]
+        self.actions[:n] = d["actions"]
+        self.size, self.head, self.episodes = n, int(d["head"]), int(d["episodes"])
+
+
+def imitation_loss(mean, std, actions):
+    """1/2 sum_j ((a_j - mu_j) / sigma_j)^2, averaged over the batch; sigma detached, so the
+    loss moves the mean only (not the exploration noise)."""
+    return (0.5 * ((actions - mean) / std.detach()) ** 2).sum(-1).mean()
+
+
+__all__ = ["EpisodeTraces", "SuccessReplay", "history_windows", "imitation_loss"]
