@@ -36,10 +36,6 @@ class TaskPPO(PPO):
         self._reset_logs()
 
     # -- self-imitation (learn/imitation.py) ---------------------------------------------------
-    def _on_transition(self, obs, actions, info):
-        if self.traces is not None:
-            self.traces.record(obs, actions, self._t(info["height"]))
-
     def _keep_episode(self, i: int):
         """Env i's finished episode into the replay: from the end of the unactuated window to
         imitation_tail steps after its first step above the success height."""
@@ -82,7 +78,9 @@ class TaskPPO(PPO):
         return self._t(np.stack([sum(terms[t] for t in REWARD_GROUPS[g] if t in terms)
                                  for g in self.cfg.reward_groups], -1))
 
-    def _on_step(self, info):
+    def _on_step(self, obs, actions, info):
+        if self.traces is not None:   # self-imitation: every env's running episode
+            self.traces.record(obs, actions, self._t(info["height"]))
         for k, v in info["terms"].items():
             self._term_sums[k] = self._term_sums.get(k, 0.0) + float(v.mean())
         self._cost_sum += info["costs"].mean(0)

@@ -152,7 +152,7 @@ class PPO:
             a = mean + std * torch.randn_like(mean)
             logp = gaussian_logp(a, mean, std)
             nobs, reward, term, trunc, info = self.env.step(self._env_action(a))
-            self._on_transition(obs, a, info)
+            self._on_step(obs, a, info)
             r = self._rewards(reward, info)
             c = self._costs(info)
             nxt = self._groups(nobs, info)
@@ -179,7 +179,6 @@ class PPO:
                            ("dones", self._t(done))):
                 buf[key].append(v)
             self.obs = nxt
-            self._on_step(info)
         # V(s_{t+1}) is the next row's value (where not done: a done row's next value is unused);
         # only the state after the last step needs its own critic pass.
         buf["next_values"] = buf["values"][1:] + [self.policy.values(self.obs)]
@@ -188,11 +187,8 @@ class PPO:
         out["obs"] = {k: torch.stack([o[k] for o in buf["obs"]]) for k in buf["obs"][0]}
         return out
 
-    def _on_transition(self, obs, actions, info):
-        """Each step, before the episode-end handling: the observations acted on and the actions."""
-
-    def _on_step(self, info):
-        pass
+    def _on_step(self, obs, actions, info):
+        """Each step, before the episode-end handling: the observations acted on, the actions, the step's info."""
 
     def _on_episode_end(self, info, ids):
         pass
