@@ -104,6 +104,9 @@ def build_parser():
                    help="what the time factor s withdraws: scale (Eq. 4) or height (the height the help reaches)")
     t.add_argument("--assist-spread", type=_range("assist-spread", 0.0, 1.0, float), default=0.0,
                    help="each assisted episode gets its own time factor max(0, s - SPREAD v), v ~ U(0, 1)")
+    t.add_argument("--assist-per-pose", action="store_true",
+                   help="one adaptive s per fallen pose, each lowered or raised by --adapt-band on that pose's "
+                        "assisted episodes (needs --force-schedule adaptive --adapt-statistic episode_success)")
     t.add_argument("--assist-motor-speed", type=_range("assist-motor-speed", 0.0, 100.0, float), default=0.0,
                    metavar="K", help="motor headroom as help: each assisted episode's no-load motor speeds "
                                      "x (1 + K s_ep), so the torque-speed droop returns as the help comes off")
@@ -142,6 +145,9 @@ def build_parser():
     t.add_argument("--self-imitation-max-scale", type=_range("self-imitation-max-scale", 0.0, 1.0, float),
                    default=0.0, metavar="S",
                    help="with --self-imitation: episodes whose help level s_ep was at most S count too (default 0)")
+    t.add_argument("--self-imitation-per-pose", action="store_true",
+                   help="with --self-imitation: one replay per fallen pose (capacity / 4 each), minibatches draw "
+                        "from them equally, so the commonest rise does not crowd out the others")
     t.add_argument("--out", default=None)
     t.add_argument("--resume", action="store_true")
     t.add_argument("--init-from", default=None)

@@ -87,6 +87,10 @@ class TaskConfig:
     # training: each assisted episode gets its own time factor max(0, s - assist_spread * v),
     # v ~ U(0, 1), in place of s of Eq. 4, so the population spans the levels just below s
     assist_spread: float = 0.0
+    # training: one adaptive time factor s per fallen pose (each lowered or raised by the band
+    # on that pose's assisted episodes), so a pose the policy already rises from unaided loses
+    # its help without waiting for the hardest one; needs the adaptive schedule on episode_success
+    assist_per_pose: bool = False
     # training: motor headroom as part of the help. Each assisted episode's motors get their
     # no-load speeds times 1 + assist_motor_speed * s_ep (s_ep: the episode's time factor, with
     # the spread), so the torque-speed droop (robots.spec velocity_limit) comes back as s falls;
@@ -141,6 +145,10 @@ class TaskConfig:
             bad("assist_dropout", self.assist_dropout, "0..1")
         if not 0.0 <= self.assist_spread <= 1.0:
             bad("assist_spread", self.assist_spread, "0..1")
+        if self.assist_per_pose and (self.force.schedule != "adaptive"
+                                     or self.force.adapt_statistic != "episode_success"):
+            bad("assist_per_pose", self.assist_per_pose,
+                "False, or True with force.schedule 'adaptive' and force.adapt_statistic 'episode_success'")
         if not 0.0 <= self.assist_motor_speed <= 100.0:
             bad("assist_motor_speed", self.assist_motor_speed, "0..100")
         if self.assist_observed not in ASSIST_OBSERVERS:

@@ -41,6 +41,7 @@ Training-only options (`TaskConfig`; the evaluation protocol switches them all o
 | stagger_start    | first episodes start at a random step (desynchronized resets)            |
 | assist_dropout   | fraction of episodes with no assistance at all                           |
 | assist_spread    | each assisted episode's time factor max(0, s - spread v), v ~ U(0, 1)    |
+| assist_per_pose  | one adaptive s per fallen pose, each by the band on its own episodes     |
 | assist_motor_speed | K: each assisted episode's motor no-load speeds x (1 + K s_ep)         |
 | pose_curriculum  | poses sampled with weight 1 - smoothed success + 0.2                     |
 | initial_stage    | stage the reward schedule starts in (continuing a staged run)            |
@@ -133,6 +134,8 @@ class FallRecoveryTask:
         self.curriculum = ForceCurriculum(cfg.curriculum) if cfg.assist == "curriculum" else None
         self.iteration = 0
         self.adaptive = AdaptiveScale(cfg.force) if cfg.force.schedule == "adaptive" else None
+        # assist_per_pose: one AdaptiveScale per pose (POSES order); `adaptive` then stays unused
+        self.pose_adaptive = [AdaptiveScale(cfg.force) for _ in POSES] if cfg.assist_per_pose else None
         self.sim_failures = 0
         self.max_steps = int(round(cfg.episode_s / POLICY_DT))
         self.unactuated_steps = int(round(cfg.unactuated_s / POLICY_DT))
@@ -156,6 +159,7 @@ class FallRecoveryTask:
         self.in_first_episode = np.ones(n, dtype=bool)
         self._ep_stats = np.zeros(2)           # finished assisted episodes, of those ending above h_succ
         self._ep_stats_off = np.zeros(2)       # the same for the unassisted (assist dropout) episodes
+        self._ep_stats_pose = np.zeros((4, 2))  # per pose: finished assisted episodes, of those ending above h_succ
         self.pose_success = np.full(4, 0.5)   # smoothed success per pose (episode end above h_succ)
         self.state = None
         self.reset_all()
@@ -441,6 +445,9 @@ class FallRecoveryTask:
                 helped = self.assist_on[done_ids]   # episodes that had assistance
                 self._ep_stats += (helped.sum(), (helped & ok).sum())
                 self._ep_stats_off += ((~helped).sum(), (~helped & ok).sum())
+                np.add.at(self._ep_stats_pose, self.pose_idx[done_ids[helped]],
+                          np.stack([np.ones(int(helped.sum())), ok[helped]], -1))
+            info["final_pose"] = self.pose_idx[done_ids].copy()
             if self.curriculum is not None:
                 self.curriculum.on_reset(self.height[done_ids])
             self._reset(done_ids)
@@ -478,14 +485,23 @@ class FallRecoveryTask:
         """The time factor s of Eq. 4 in force (0 when the assist is not force guidance)."""
         if self.cfg.assist != "guidance":
             return 0.0
+        if self.pose_adaptive is not None:   # one per pose: their mean (each is logged too)
+            return float(np.mean(self.pose_scales))
         if self.adaptive is not None:
             return self.adaptive.scale
         return time_factor(self.iteration, self.cfg.force.t_tag)
 
+    @property
+    def pose_scales(self):
+        """s per pose (POSES order): the per-pose schedules', or the one s for every pose."""
+        if self.pose_adaptive is not None and self.cfg.assist == "guidance":
+            return np.array([a.scale for a in self.pose_adaptive])
+        return np.full(len(POSES), self.force_scale)
+
     def episode_force_scale(self, ids):
-        """Each env's own time factor: s, less the assist spread's max(0, s - spread v); 0 for
-        unassisted (dropout) episodes."""
-        s = np.full(len(ids), self.force_scale)
+        """Each env's own time factor: s (its pose's, with assist_per_pose), less the assist
+        spread's max(0, s - spread v); 0 for unassisted (dropout) episodes."""
+        s = self.pose_scales[self.pose_idx[ids]]
         if self.cfg.assist_spread > 0:
             s = np.maximum(0.0, s - self.cfg.assist_spread * self.assist_offset[ids])
         return np.where(self.assist_on[ids], s, 0.0)
@@ -502,7 +518,11 @@ class FallRecoveryTask:
             self.schedule.update(stats["frac_above_h1"], stats["frac_above_h2"], stats["mean_force"])
             # the first episodes (all started lying at once, cut short by stagger_start) say
             # nothing about the policy: hold s until every env has begun a fresh episode
-            if self.adaptive is not None and not self.in_first_episode.any():
+            if self.pose_adaptive is not None and not self.in_first_episode.any():
+                for a, (count, ok) in zip(self.pose_adaptive, self._ep_stats_pose):
+                    if count > 0:   # each pose's s by the band on its own assisted episodes
+                        a.update(ok / count)
+            elif self.adaptive is not None and not self.in_first_episode.any():
                 if c.force.adapt_statistic == "frac_above_h2":
                     self.adaptive.update(stats["frac_above_h2"])
                 elif c.force.adapt_statistic == "assisted_frac_above_h2":
@@ -516,6 +536,9 @@ class FallRecoveryTask:
             stats["unassisted_episode_success"] = float(self._ep_stats_off[1] / self._ep_stats_off[0])
         self._ep_stats[:] = 0.0
         self._ep_stats_off[:] = 0.0
+        self._ep_stats_pose[:] = 0.0
+        if self.pose_adaptive is not None:
+            stats.update({f"force_scale/{p}": float(v) for p, v in zip(POSES, self.pose_scales)})
         stats["stage"] = self.stage
         stats.update({f"pose_success/{p}": float(v) for p, v in zip(POSES, self.pose_success)})
         self._stats[:] = 0.0
@@ -526,7 +549,8 @@ class FallRecoveryTask:
 
     _BUFFERS = ("t", "idle", "action", "last_action", "last_last_action", "last_qvel", "commands",
                 "force", "torque", "history", "_stats", "pose_idx", "pose_success", "assist_on",
-                "assist_offset", "_ep_stats", "_ep_stats_off", "in_first_episode", "_stats_helped")
+                "assist_offset", "_ep_stats", "_ep_stats_off", "in_first_episode", "_stats_helped",
+                "_ep_stats_pose")
 
     def full_state(self) -> dict:
         """The whole simulation + task state (for exact resume), numpy arrays as torch tensors."""
@@ -561,6 +585,8 @@ class FallRecoveryTask:
             d["curriculum"] = self.curriculum.state_dict()
         if self.adaptive is not None:
             d["adaptive"] = self.adaptive.state_dict()
+        if self.pose_adaptive is not None:
+            d["pose_adaptive"] = [a.state_dict() for a in self.pose_adaptive]
         return d
 
     def load_state_dict(self, d):
@@ -570,4 +596,7 @@ class FallRecoveryTask:
             self.curriculum.load_state_dict(d["curriculum"])
         if self.adaptive is not None and "adaptive" in d:
             self.adaptive.load_state_dict(d["adaptive"])
+        if self.pose_adaptive is not None and "pose_adaptive" in d:
+            for a, sd in zip(self.pose_adaptive, d["pose_adaptive"]):
+                a.load_state_dict(sd)
 

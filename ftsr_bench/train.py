@@ -44,6 +44,7 @@ class TrainOptions:
     pose_curriculum: bool = False
     assist_dropout: float = 0.0
     assist_spread: float = 0.0
+    assist_per_pose: bool = False         # one adaptive s per fallen pose (TaskConfig.assist_per_pose)
     assist_motor_speed: float = 0.0       # K: assisted episodes' no-load motor speeds x (1 + K s_ep)
     assist_observed: str = "teacher"      # who sees the assist wrench (TaskConfig.assist_observed)
     friction_combine: str = "average"     # DR contact friction rule (TaskConfig.friction_combine)
@@ -56,6 +57,7 @@ class TrainOptions:
     max_std: float | None = None          # cap on the policy std (PPOConfig.max_std)
     self_imitation: float = 0.0           # c_I of the self-imitation loss (PPOConfig.imitation_coef; 0 = off)
     self_imitation_max_scale: float = 0.0 # help level up to which an episode counts (PPOConfig.imitation_max_scale)
+    self_imitation_per_pose: bool = False # one replay FIFO per fallen pose (PPOConfig.imitation_per_pose)
 
 
 def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
@@ -77,6 +79,7 @@ def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
                    force=force, curriculum=curriculum, stagger_start=True,
                    initial_stage=o.initial_stage, pose_curriculum=o.pose_curriculum,
                    assist_dropout=o.assist_dropout, assist_spread=o.assist_spread,
+                   assist_per_pose=o.assist_per_pose,
                    assist_motor_speed=o.assist_motor_speed, assist_observed=o.assist_observed,
                    friction_combine=o.friction_combine, restitution_combine=o.restitution_combine)
     if o.episode_s is not None:   # shorter episodes: more resets, i.e. more get-up attempts per step
@@ -97,7 +100,8 @@ def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
         ppo_kw.update(desired_kl=o.desired_kl)
     if o.max_std is not None:
         ppo_kw.update(max_std=o.max_std)
-    ppo_kw.update(imitation_coef=o.self_imitation, imitation_max_scale=o.self_imitation_max_scale)
+    ppo_kw.update(imitation_coef=o.self_imitation, imitation_max_scale=o.self_imitation_max_scale,
+                  imitation_per_pose=o.self_imitation_per_pose)
     return TaskConfig(**task_kw), PPOConfig(**ppo_kw)
 
 

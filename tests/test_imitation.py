@@ -8,7 +8,7 @@ import torch
 import baselines
 from ftsr_bench import checkpoint
 from ftsr_bench.learn.config import PPOConfig
-from ftsr_bench.learn.imitation import SuccessReplay, history_windows
+from ftsr_bench.learn.imitation import GroupedReplay, SuccessReplay, history_windows
 
 
 def _learner(num_envs=8, seed=0, **ppo):
@@ -71,6 +71,33 @@ def test_replay_is_a_fifo_of_its_capacity():
               torch.full((n, 1), float(k)))
     assert len(r) == 10 and r.head == 2
     assert sorted(r.actions[:, 0].tolist()) == [0.0] * 2 + [1.0] * 4 + [2.0] * 4   # the oldest two overwritten
+
+
+def test_per_pose_replay_keeps_each_poses_rises_apart_and_draws_them_equally():
+    """imitation_per_pose: a kept episode goes to its pose's FIFO (capacity / 4); a batch takes
+    equal shares from the FIFOs that hold samples, however unequal their sizes."""
+    r = GroupedReplay(4, 40, {"policy": 2}, 1)
+    add = lambda g, n: r.add({"policy": torch.zeros(n, 2), "is_student": torch.zeros(n, dtype=torch.bool)},  # noqa: E731
+                             torch.full((n, 1), float(g)), group=g)
+    for _ in range(5):
+        add(0, 8)                       # front: 40 samples offered, its FIFO holds 10
+    add(1, 2)                           # back: 2 samples
+    assert len(r) == 12 and r.episodes == 6 and [len(p) for p in r.parts] == [10, 2, 0, 0]
+    _, a = r.sample(1000)
+    assert a.shape == (1000, 1) and (a == 0).sum() == 500 and (a == 1).sum() == 500
+    q = GroupedReplay(4, 40, {"policy": 2}, 1)
+    q.load_state_dict(r.state_dict())
+    assert [len(p) for p in q.parts] == [10, 2, 0, 0] and q.episodes == 6
+    # the learner routes kept episodes by the task's final_pose
+    env, c = _learner(imitation_per_pose=True)
+    rise = torch.linspace(0.1, 0.8, 60)
+    for t in range(60):
+        c.traces.record({k: torch.zeros(c.num_envs, d) for k, d in c.dims.items()},
+                        torch.zeros(c.num_envs, c.action_dim), rise[t].expand(c.num_envs))
+    info = {"final_height": np.full(3, 0.7), "final_assist_scale": np.zeros(3),
+            "final_first_episode": np.zeros(3, dtype=bool), "final_pose": np.array([1, 1, 3])}
+    c._on_episode_end(info, np.array([0, 1, 2]))
+    assert [p.episodes for p in c.replay.parts] == [0, 2, 0, 1]
 
 
 def test_imitation_pulls_the_mean_toward_the_replayed_actions():

@@ -54,13 +54,16 @@ def test_eval_protocol_ignores_training_only_options():
     still evaluated on the fixed protocol: every env starts its one 10 s episode at t = 0."""
     from ftsr_bench.config import TaskConfig
     from ftsr_bench.evaluate import EVAL_EPISODE_S, eval_config
+    from ftsr_bench.force import ForceGuidanceConfig
     from ftsr_bench.task import FallRecoveryTask
     train_cfg = TaskConfig(num_envs=512, episode_s=6.0, stagger_start=True, assist_dropout=0.3,
-                           assist_spread=1.0, assist_motor_speed=3.0, pose_curriculum=True, idle_s=2.0)
+                           assist_spread=1.0, assist_motor_speed=3.0, pose_curriculum=True, idle_s=2.0,
+                           force=ForceGuidanceConfig(schedule="adaptive", adapt_statistic="episode_success"),
+                           assist_per_pose=True)
     cfg = eval_config(train_cfg, "mujoco", "flat", 8, 5)
     assert (cfg.episode_s, cfg.stagger_start, cfg.assist_dropout, cfg.pose_curriculum, cfg.assist) == \
         (EVAL_EPISODE_S, False, 0.0, False, "none")
-    assert cfg.assist_spread == 0.0 and cfg.assist_motor_speed == 0.0
+    assert cfg.assist_spread == 0.0 and cfg.assist_motor_speed == 0.0 and not cfg.assist_per_pose
     assert cfg.idle_s == TaskConfig.idle_s and cfg.balanced_poses
     t = FallRecoveryTask(cfg)
     assert np.all(t.t == 0)

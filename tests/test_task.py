@@ -188,6 +188,45 @@ def test_pose_curriculum_samples_failed_poses_more():
     assert np.allclose(c / 8000, 0.25, atol=0.02)
 
 
+def test_assist_per_pose_gives_each_pose_its_own_adaptive_scale():
+    """With assist_per_pose each pose's s moves by the band on that pose's assisted episodes
+    only; the env help levels, the step info and the saved state follow."""
+    force = ForceGuidanceConfig(schedule="adaptive", adapt_statistic="episode_success", adapt_start=0.8)
+    cfg = TaskConfig(num_envs=8, randomize=False, pose="front+back", episode_s=2.0, assist_per_pose=True,
+                     force=force)
+    t = FallRecoveryTask(cfg)
+    t.in_first_episode[:] = False
+    assert np.allclose(t.pose_scales, 0.8) and t.force_scale == pytest.approx(0.8)
+    # outcomes as the task counts them: front episodes all succeed, back ones all fail
+    t._ep_stats_pose[0] = (5, 5)
+    t._ep_stats_pose[1] = (4, 0)
+    t._stats[3] = 1.0                                   # an actuated rollout
+    stats = t.end_rollout(1)
+    assert np.allclose(t.pose_scales, (0.795, 0.805, 0.8, 0.8))   # left/right: no episodes, held
+    assert stats["force_scale/front"] == pytest.approx(0.795) and stats["force_scale/back"] == pytest.approx(0.805)
+    assert t.force_scale == pytest.approx(np.mean([0.795, 0.805, 0.8, 0.8]))
+    # each env's help is its pose's s (0 for dropout episodes)
+    t.pose_idx[:] = (0, 1, 0, 1, 0, 1, 0, 1)
+    t.assist_on[:] = True
+    t.assist_on[7] = False
+    assert np.allclose(t.episode_force_scale(np.arange(8)), [0.795, 0.805] * 3 + [0.795, 0.0])
+    # real episodes: motionless robots on their back (assisted) stand up with the full help;
+    # every assisted back episode is counted, and none of another pose
+    u = FallRecoveryTask(dataclasses.replace(cfg, pose="back", force=dataclasses.replace(force, adapt_start=1.0)))
+    for _ in range(101):
+        _, _, _, _, info = u.step(np.zeros((8, 8)))
+        if "final_pose" in info:
+            assert np.all(info["final_pose"] == 1)
+    assert u._ep_stats_pose[1, 0] == 8 and u._ep_stats_pose[1, 1] == 8 and u._ep_stats_pose[[0, 2, 3]].sum() == 0
+    # the schedules are saved with the task
+    d = t.state_dict()
+    v = FallRecoveryTask(cfg)
+    v.load_state_dict(d)
+    assert np.array_equal(v.pose_scales, t.pose_scales)
+    with pytest.raises(ValueError, match="assist_per_pose"):
+        TaskConfig(assist_per_pose=True)                # needs the adaptive schedule on episode success
+
+
 def test_assist_dropout_switches_whole_episodes_off():
     cfg = TaskConfig(num_envs=64, randomize=False, pose="back", unactuated_s=0.0, assist_dropout=0.5)
     t = FallRecoveryTask(cfg)

@@ -59,6 +59,7 @@ class PPOConfig:
     imitation_batch: int = 512          # replayed samples per minibatch
     imitation_min_samples: int = 256    # no loss before the replay holds this many
     imitation_tail: int = 50            # steps kept after the first above the success height (1 s)
+    imitation_per_pose: bool = False    # one FIFO per fallen pose (capacity / 4 each), drawn from equally
     device: str = "cpu"
     torch_threads: int = 0              # 0: all cores
     # matmuls of the update's forward/backward passes in bfloat16 (torch.autocast; weights,

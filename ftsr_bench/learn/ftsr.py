@@ -14,7 +14,7 @@ import numpy as np
 import torch
 
 from ..rewards import REWARD_GROUPS
-from .imitation import EpisodeTraces, SuccessReplay, history_windows, imitation_loss
+from .imitation import EpisodeTraces, GroupedReplay, SuccessReplay, history_windows, imitation_loss
 from .ppo import PPO, standardize
 
 
@@ -31,14 +31,19 @@ class TaskPPO(PPO):
             self.history_len = self.dims["history"] // self.dims["policy"] if "history" in self.dims else 0
             self.traces = EpisodeTraces(self.num_envs, self.task.max_steps, groups, self.action_dim)
             replay_dims = dict(groups, **({"history": self.dims["history"]} if self.history_len else {}))
-            self.replay = SuccessReplay(cfg.imitation_capacity, replay_dims, self.action_dim)
+            if cfg.imitation_per_pose:   # one FIFO per fallen pose, drawn from equally
+                from ..config import POSES
+                self.replay = GroupedReplay(len(POSES), cfg.imitation_capacity, replay_dims, self.action_dim)
+            else:
+                self.replay = SuccessReplay(cfg.imitation_capacity, replay_dims, self.action_dim)
         self._kept = 0
         self._reset_logs()
 
     # -- self-imitation (learn/imitation.py) ---------------------------------------------------
-    def _keep_episode(self, i: int):
+    def _keep_episode(self, i: int, pose: int = 0):
         """Env i's finished episode into the replay: from the end of the unactuated window to
-        imitation_tail steps after its first step above the success height."""
+        imitation_tail steps after its first step above the success height (`pose`: its
+        fallen pose, the replay's group with imitation_per_pose)."""
         obs, actions, height = self.traces.take(i)
         above = torch.nonzero(height > self.task.spec.success_height).squeeze(-1)
         start = self.task.unactuated_steps
@@ -49,7 +54,10 @@ class TaskPPO(PPO):
         if self.history_len:
             samples["history"] = history_windows(obs["policy"], self.history_len)[start:end]
         samples["is_student"] = self.obs["is_student"][i].expand(end - start)   # fixed per env
-        self.replay.add(samples, actions[start:end])
+        if self.cfg.imitation_per_pose:
+            self.replay.add(samples, actions[start:end], group=pose)
+        else:
+            self.replay.add(samples, actions[start:end])
         self._kept += 1
 
     def auxiliary_loss(self):
@@ -94,8 +102,9 @@ class TaskPPO(PPO):
             keep = ((info["final_height"] > self.task.spec.success_height)
                     & (info["final_assist_scale"] <= self.cfg.imitation_max_scale + 1e-9)
                     & ~info["final_first_episode"])
+            poses = info.get("final_pose", np.zeros(len(ids), dtype=np.int64))
             for j in np.flatnonzero(keep):
-                self._keep_episode(int(ids[j]))
+                self._keep_episode(int(ids[j]), int(poses[j]))
             self.traces.clear(torch.as_tensor(ids))
 
     def iterate(self):
@@ -111,7 +120,7 @@ class TaskPPO(PPO):
                       "assisted_frac_above_h2": rollout["assisted_frac_above_h2"],
                       "force/scale": self.task.force_scale})
         stats.update({k: v for k, v in rollout.items()
-                      if k.startswith("pose_success/") or k.endswith("_episode_success")})
+                      if k.startswith(("pose_success/", "force_scale/")) or k.endswith("_episode_success")})
         if self.replay is not None:   # every iteration, so progress.csv has the columns from row 1
             stats.setdefault("loss/auxiliary", 0.0)
             stats.update({"imitation/kept_episodes": self._kept, "imitation/replay_episodes": self.replay.episodes,

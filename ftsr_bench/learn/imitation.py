@@ -118,10 +118,44 @@ class SuccessReplay:
         self.size, self.head, self.episodes = n, int(d["head"]), int(d["episodes"])
 
 
+class GroupedReplay:
+    """One `SuccessReplay` per group (here: the fallen pose), capacity / groups samples each;
+    a batch draws equally from the groups that hold samples. Why: with one FIFO, the pose the
+    policy rises from most often (front) fills the replay and its rises pull the shared actor
+    away from the rarer ones (README: the back pose's assisted rise fell from 100 % to 25 %)."""
+
+    def __init__(self, groups: int, capacity: int, dims: dict, action_dim: int):
+        self.parts = [SuccessReplay(max(1, capacity // groups), dims, action_dim) for _ in range(groups)]
+
+    def __len__(self):
+        return sum(len(p) for p in self.parts)
+
+    @property
+    def episodes(self):
+        return sum(p.episodes for p in self.parts)
+
+    def add(self, obs: dict, actions, group: int = 0):
+        self.parts[group].add(obs, actions)
+
+    def sample(self, batch: int):
+        full = [p for p in self.parts if len(p)]
+        sizes = [batch // len(full) + (1 if j < batch % len(full) else 0) for j in range(len(full))]
+        drawn = [p.sample(b) for p, b in zip(full, sizes) if b > 0]
+        obs = {k: torch.cat([d[0][k] for d in drawn]) for k in drawn[0][0]}
+        return obs, torch.cat([d[1] for d in drawn])
+
+    def state_dict(self):
+        return {"parts": [p.state_dict() for p in self.parts]}
+
+    def load_state_dict(self, d):
+        for p, sd in zip(self.parts, d["parts"]):
+            p.load_state_dict(sd)
+
+
 def imitation_loss(mean, std, actions):
     """1/2 sum_j ((a_j - mu_j) / sigma_j)^2, averaged over the batch; sigma detached, so the
     loss moves the mean only (not the exploration noise)."""
     return (0.5 * ((actions - mean) / std.detach()) ** 2).sum(-1).mean()
 
 
-__all__ = ["EpisodeTraces", "SuccessReplay", "history_windows", "imitation_loss"]
+__all__ = ["EpisodeTraces", "GroupedReplay", "SuccessReplay", "history_windows", "imitation_loss"]
