@@ -113,10 +113,12 @@ class AdaptiveScale:
         self.cfg, self.smoothing = cfg, smoothing
         self.scale, self.ema = cfg.adapt_start, None
 
-    def update(self, statistic: float) -> float:
-        """statistic: this rollout's value of `cfg.adapt_statistic` (a fraction in [0, 1])."""
+    def update(self, statistic: float, weight: float = 1.0) -> float:
+        """statistic: this rollout's value of `cfg.adapt_statistic` (a fraction in [0, 1]);
+        weight scales the smoothing (a per-pose schedule passes its pose's share of the
+        rollout's episodes, so its average spans as many episodes as the one schedule's)."""
         x = float(statistic)
-        self.ema = x if self.ema is None else self.ema + self.smoothing * (x - self.ema)
+        self.ema = x if self.ema is None else self.ema + self.smoothing * weight * (x - self.ema)
         if self.ema > self.cfg.adapt_high:
             self.scale = max(0.0, self.scale - self.cfg.adapt_step)
         elif self.ema < self.cfg.adapt_low:

@@ -519,9 +519,14 @@ class FallRecoveryTask:
             # the first episodes (all started lying at once, cut short by stagger_start) say
             # nothing about the policy: hold s until every env has begun a fresh episode
             if self.pose_adaptive is not None and not self.in_first_episode.any():
+                # each pose's s by the band on its own assisted episodes, smoothed in proportion
+                # to their share: with the full smoothing a pose's ~1/4 of the episodes made its
+                # average noisy enough to cross LOW often, and the help came back (s 0.47 at 800
+                # iterations against the one schedule's 0.30)
+                total = self._ep_stats_pose[:, 0].sum()
                 for a, (count, ok) in zip(self.pose_adaptive, self._ep_stats_pose):
-                    if count > 0:   # each pose's s by the band on its own assisted episodes
-                        a.update(ok / count)
+                    if count > 0:
+                        a.update(ok / count, weight=count / total)
             elif self.adaptive is not None and not self.in_first_episode.any():
                 if c.force.adapt_statistic == "frac_above_h2":
                     self.adaptive.update(stats["frac_above_h2"])

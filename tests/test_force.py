@@ -137,3 +137,8 @@ def test_adaptive_smoothing():
     for _ in range(3):
         a.update(1.0)               # ema 0.51, 0.657, 0.76 -> one step down on the third
     assert a.scale == pytest.approx(0.9)
+    # a weight scales the smoothing: a quarter of the episodes moves the average a quarter as far
+    w = AdaptiveScale(cfg, smoothing=0.3)
+    w.update(0.0)
+    w.update(1.0, weight=0.25)
+    assert w.ema == pytest.approx(0.075)

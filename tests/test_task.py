@@ -205,11 +205,17 @@ def test_assist_per_pose_gives_each_pose_its_own_adaptive_scale():
     assert np.allclose(t.pose_scales, (0.795, 0.805, 0.8, 0.8))   # left/right: no episodes, held
     assert stats["force_scale/front"] == pytest.approx(0.795) and stats["force_scale/back"] == pytest.approx(0.805)
     assert t.force_scale == pytest.approx(np.mean([0.795, 0.805, 0.8, 0.8]))
+    # later rollouts move each pose's average by its share of the episodes (front 6 of 8 here)
+    t._ep_stats_pose[0], t._ep_stats_pose[1], t._stats[3] = (6, 0), (2, 2), 1.0
+    t.end_rollout(2)
+    assert t.pose_adaptive[0].ema == pytest.approx(1.0 - 0.3 * 0.75)
+    assert t.pose_adaptive[1].ema == pytest.approx(0.0 + 0.3 * 0.25)
+    assert np.allclose(t.pose_scales, (0.79, 0.81, 0.8, 0.8))
     # each env's help is its pose's s (0 for dropout episodes)
     t.pose_idx[:] = (0, 1, 0, 1, 0, 1, 0, 1)
     t.assist_on[:] = True
     t.assist_on[7] = False
-    assert np.allclose(t.episode_force_scale(np.arange(8)), [0.795, 0.805] * 3 + [0.795, 0.0])
+    assert np.allclose(t.episode_force_scale(np.arange(8)), [0.79, 0.81] * 3 + [0.79, 0.0])
     # real episodes: motionless robots on their back (assisted) stand up with the full help;
     # every assisted back episode is counted, and none of another pose
     u = FallRecoveryTask(dataclasses.replace(cfg, pose="back", force=dataclasses.replace(force, adapt_start=1.0)))
