@@ -520,9 +520,10 @@ class FallRecoveryTask:
             # nothing about the policy: hold s until every env has begun a fresh episode
             if self.pose_adaptive is not None and not self.in_first_episode.any():
                 # each pose's s by the band on its own assisted episodes, smoothed in proportion
-                # to their share: with the full smoothing a pose's ~1/4 of the episodes made its
-                # average noisy enough to cross LOW often, and the help came back (s 0.47 at 800
-                # iterations against the one schedule's 0.30)
+                # to their share, so each average spans as many episodes as the one schedule's:
+                # on a quarter of the episodes with the full smoothing the band acts as a target
+                # of 0.4 (help given back 2.7x as often at a success of 0.35, simulated) and that
+                # run's help came off more slowly (s 0.47 at 800 iterations against 0.30)
                 total = self._ep_stats_pose[:, 0].sum()
                 for a, (count, ok) in zip(self.pose_adaptive, self._ep_stats_pose):
                     if count > 0:
