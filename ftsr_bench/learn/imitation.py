@@ -122,7 +122,10 @@ class GroupedReplay:
     """One `SuccessReplay` per group (here: the fallen pose), capacity / groups samples each;
     a batch draws equally from the groups that hold samples. Why: with one FIFO, the pose the
     policy rises from most often (front) fills the replay and its rises pull the shared actor
-    away from the rarer ones (README: the back pose's assisted rise fell from 100 % to 25 %)."""
+    away from the rarer ones (README: the back pose's assisted rise fell from 100 % to 25 %).
+    Measured (README, eighth session): equal shares from FIFOs of very unequal size (front
+    5,000 samples, the rest ~70-1,100) made the `--desired-kl 0.02` run worse, 0-1 % where it
+    had 36 %; a share by FIFO size is the form left to try."""
 
     def __init__(self, groups: int, capacity: int, dims: dict, action_dim: int):
         self.parts = [SuccessReplay(max(1, capacity // groups), dims, action_dim) for _ in range(groups)]
