@@ -157,9 +157,8 @@ class FallRecoveryTask:
         self.assist_on = np.ones(n, dtype=bool)
         self.assist_offset = np.zeros(n)       # per-episode v of assist_spread: s_env = max(0, s - spread v)
         self.in_first_episode = np.ones(n, dtype=bool)
-        self._ep_stats = np.zeros(2)           # finished assisted episodes, of those ending above h_succ
-        self._ep_stats_off = np.zeros(2)       # the same for the unassisted (assist dropout) episodes
         self._ep_stats_pose = np.zeros((4, 2))  # per pose: finished assisted episodes, of those ending above h_succ
+        self._ep_stats_off = np.zeros(2)       # the same for the unassisted (assist dropout) episodes, all poses
         self.pose_success = np.full(4, 0.5)   # smoothed success per pose (episode end above h_succ)
         self.state = None
         self.reset_all()
@@ -443,7 +442,6 @@ class FallRecoveryTask:
             if not c.standing_reset:
                 ok = self._track_poses(done_ids, info["final_height"])
                 helped = self.assist_on[done_ids]   # episodes that had assistance
-                self._ep_stats += (helped.sum(), (helped & ok).sum())
                 self._ep_stats_off += ((~helped).sum(), (~helped & ok).sum())
                 np.add.at(self._ep_stats_pose, self.pose_idx[done_ids[helped]],
                           np.stack([np.ones(int(helped.sum())), ok[helped]], -1))
@@ -509,6 +507,7 @@ class FallRecoveryTask:
     def end_rollout(self, iteration: int | None = None) -> dict:
         """Called by the learner after each rollout: stage decision and rollout statistics."""
         c = self.cfg
+        ep_stats = self._ep_stats_pose.sum(0)   # all poses: finished assisted episodes, of those standing
         s1, s2, fsum, cnt = self._stats
         cnt = max(cnt, 1)
         stats = {"frac_above_h1": s1 / cnt, "frac_above_h2": s2 / cnt, "mean_force": fsum / cnt}
@@ -534,13 +533,12 @@ class FallRecoveryTask:
                 elif c.force.adapt_statistic == "assisted_frac_above_h2":
                     if self._stats_helped[1] > 0:
                         self.adaptive.update(stats["assisted_frac_above_h2"])
-                elif self._ep_stats[0] > 0:     # fraction of assisted episodes that ended standing
-                    self.adaptive.update(self._ep_stats[1] / self._ep_stats[0])
-        if self._ep_stats[0] > 0:
-            stats["assisted_episode_success"] = float(self._ep_stats[1] / self._ep_stats[0])
+                elif ep_stats[0] > 0:     # fraction of assisted episodes that ended standing
+                    self.adaptive.update(ep_stats[1] / ep_stats[0])
+        if ep_stats[0] > 0:
+            stats["assisted_episode_success"] = float(ep_stats[1] / ep_stats[0])
         if self._ep_stats_off[0] > 0:   # the training policy's unassisted success (assist dropout)
             stats["unassisted_episode_success"] = float(self._ep_stats_off[1] / self._ep_stats_off[0])
-        self._ep_stats[:] = 0.0
         self._ep_stats_off[:] = 0.0
         self._ep_stats_pose[:] = 0.0
         if self.pose_adaptive is not None:
@@ -555,7 +553,7 @@ class FallRecoveryTask:
 
     _BUFFERS = ("t", "idle", "action", "last_action", "last_last_action", "last_qvel", "commands",
                 "force", "torque", "history", "_stats", "pose_idx", "pose_success", "assist_on",
-                "assist_offset", "_ep_stats", "_ep_stats_off", "in_first_episode", "_stats_helped",
+                "assist_offset", "_ep_stats_off", "in_first_episode", "_stats_helped",
                 "_ep_stats_pose")
 
     def full_state(self) -> dict:
@@ -579,7 +577,8 @@ class FallRecoveryTask:
         untree = lambda x: {k: (untree(v) if isinstance(v, dict) else v.numpy().copy()) for k, v in x.items()}  # noqa: E731
         self.backend.load_full_state(untree(d["backend"]))
         for k, v in d["buffers"].items():
-            getattr(self, k)[...] = v.numpy()
+            if k in self._BUFFERS:   # a buffer now derived (earlier runs' "_ep_stats") is skipped
+                getattr(self, k)[...] = v.numpy()
         self.obs = untree(d["obs"])
         self.state = RobotState(**untree(d["state"]))
         self._refresh_derived()

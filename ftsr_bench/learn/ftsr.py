@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from ..config import POSES
 from ..rewards import REWARD_GROUPS
 from .imitation import EpisodeTraces, GroupedReplay, SuccessReplay, history_windows, imitation_loss
 from .ppo import PPO, standardize
@@ -32,7 +33,6 @@ class TaskPPO(PPO):
             self.traces = EpisodeTraces(self.num_envs, self.task.max_steps, groups, self.action_dim)
             replay_dims = dict(groups, **({"history": self.dims["history"]} if self.history_len else {}))
             if cfg.imitation_per_pose:   # one FIFO per fallen pose, drawn from equally
-                from ..config import POSES
                 self.replay = GroupedReplay(len(POSES), cfg.imitation_capacity, replay_dims, self.action_dim)
             else:
                 self.replay = SuccessReplay(cfg.imitation_capacity, replay_dims, self.action_dim)
