@@ -63,7 +63,7 @@ def build_parser():
     from .config import ASSIST_OBSERVERS, FRICTION_COMBINE, POSES, RESTITUTION_COMBINE
     from .evaluate import EVAL_FRICTION_COMBINE, EVAL_RESTITUTION_COMBINE
     from .force import ADAPT_STATISTICS, FORCE_SCHEDULES, WITHDRAW_MODES
-    from .learn.config import NETWORK_PRESETS, UPDATE_PRECISIONS
+    from .learn.config import IMITATION_POSE_DRAWS, NETWORK_PRESETS, UPDATE_PRECISIONS
     from .terrain import TERRAIN_NAMES
     import baselines
 
@@ -148,6 +148,9 @@ def build_parser():
     t.add_argument("--self-imitation-per-pose", action="store_true",
                    help="with --self-imitation: one replay per fallen pose (capacity / 4 each), minibatches draw "
                         "from them equally, so the commonest rise does not crowd out the others")
+    t.add_argument("--self-imitation-pose-draw", type=_choice("self-imitation-pose-draw", IMITATION_POSE_DRAWS), default="equal",
+                   help="with --self-imitation-per-pose: 'equal' shares per pose (default) or 'size' "
+                        "(uniform over all kept samples: only the per-pose capacity differs from one replay)")
     t.add_argument("--out", default=None)
     t.add_argument("--resume", action="store_true")
     t.add_argument("--init-from", default=None)

@@ -58,6 +58,7 @@ class TrainOptions:
     self_imitation: float = 0.0           # c_I of the self-imitation loss (PPOConfig.imitation_coef; 0 = off)
     self_imitation_max_scale: float = 0.0 # help level up to which an episode counts (PPOConfig.imitation_max_scale)
     self_imitation_per_pose: bool = False # one replay FIFO per fallen pose (PPOConfig.imitation_per_pose)
+    self_imitation_pose_draw: str = "equal"  # how batches draw from them (PPOConfig.imitation_pose_draw)
 
 
 def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
@@ -101,7 +102,7 @@ def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
     if o.max_std is not None:
         ppo_kw.update(max_std=o.max_std)
     ppo_kw.update(imitation_coef=o.self_imitation, imitation_max_scale=o.self_imitation_max_scale,
-                  imitation_per_pose=o.self_imitation_per_pose)
+                  imitation_per_pose=o.self_imitation_per_pose, imitation_pose_draw=o.self_imitation_pose_draw)
     return TaskConfig(**task_kw), PPOConfig(**ppo_kw)
 
 

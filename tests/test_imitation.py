@@ -88,6 +88,15 @@ def test_per_pose_replay_keeps_each_poses_rises_apart_and_draws_them_equally():
     q = GroupedReplay(4, 40, {"policy": 2}, 1)
     q.load_state_dict(r.state_dict())
     assert [len(p) for p in q.parts] == [10, 2, 0, 0] and q.episodes == 6
+    # draw="size": uniform over the 12 stored samples (10 front, 2 back), rows the parts' own
+    u = GroupedReplay(4, 40, {"policy": 2}, 1, draw="size")
+    u.load_state_dict(r.state_dict())
+    torch.manual_seed(0)
+    obs, a = u.sample(6000)
+    assert a.shape == (6000, 1) and obs["policy"].shape == (6000, 2) and obs["is_student"].dtype == torch.bool
+    assert abs(float((a == 1).float().mean()) - 2 / 12) < 0.02 and set(a.unique().tolist()) == {0.0, 1.0}
+    with pytest.raises(ValueError, match="draw 'pose'.*valid: equal, size"):
+        GroupedReplay(4, 40, {"policy": 2}, 1, draw="pose")
     # the learner routes kept episodes by the task's final_pose
     env, c = _learner(imitation_per_pose=True)
     rise = torch.linspace(0.1, 0.8, 60)

@@ -8,6 +8,7 @@ NETWORK_PRESETS = {
     "paper": ((512, 256, 128), (256, 128)),   # the paper's Table I
 }
 UPDATE_PRECISIONS = ("float32", "bfloat16")
+IMITATION_POSE_DRAWS = ("equal", "size")   # learn/imitation.py GroupedReplay
 
 
 @dataclass(frozen=True)
@@ -59,7 +60,8 @@ class PPOConfig:
     imitation_batch: int = 512          # replayed samples per minibatch
     imitation_min_samples: int = 256    # no loss before the replay holds this many
     imitation_tail: int = 50            # steps kept after the first above the success height (1 s)
-    imitation_per_pose: bool = False    # one FIFO per fallen pose (capacity / 4 each), drawn from equally
+    imitation_per_pose: bool = False    # one FIFO per fallen pose (capacity / 4 each)
+    imitation_pose_draw: str = "equal"  # with per_pose: "equal" shares per pose, or "size" (uniform over samples)
     device: str = "cpu"
     torch_threads: int = 0              # 0: all cores
     # matmuls of the update's forward/backward passes in bfloat16 (torch.autocast; weights,
@@ -90,6 +92,10 @@ class PPOConfig:
               and self.imitation_tail >= 0, "imitation_capacity/batch/min_samples/tail",
               (self.imitation_capacity, self.imitation_batch, self.imitation_min_samples, self.imitation_tail),
               ">= 1 (tail >= 0)")
+        check(self.imitation_pose_draw in IMITATION_POSE_DRAWS, "imitation_pose_draw", self.imitation_pose_draw,
+              ", ".join(IMITATION_POSE_DRAWS))
+        check(self.imitation_pose_draw == "equal" or self.imitation_per_pose, "imitation_pose_draw",
+              self.imitation_pose_draw, "'equal' unless imitation_per_pose (the draw is among per-pose FIFOs)")
         check(len(self.group_weights) == len(self.reward_groups), "group_weights", self.group_weights,
               "one weight per reward group")
         check(self.update_precision in UPDATE_PRECISIONS, "update_precision", self.update_precision,

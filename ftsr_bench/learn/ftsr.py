@@ -32,8 +32,9 @@ class TaskPPO(PPO):
             self.history_len = self.dims["history"] // self.dims["policy"] if "history" in self.dims else 0
             self.traces = EpisodeTraces(self.num_envs, self.task.max_steps, groups, self.action_dim)
             replay_dims = dict(groups, **({"history": self.dims["history"]} if self.history_len else {}))
-            if cfg.imitation_per_pose:   # one FIFO per fallen pose, drawn from equally
-                self.replay = GroupedReplay(len(POSES), cfg.imitation_capacity, replay_dims, self.action_dim)
+            if cfg.imitation_per_pose:   # one FIFO per fallen pose
+                self.replay = GroupedReplay(len(POSES), cfg.imitation_capacity, replay_dims, self.action_dim,
+                                            draw=cfg.imitation_pose_draw)
             else:
                 self.replay = SuccessReplay(cfg.imitation_capacity, replay_dims, self.action_dim)
         self._kept = 0

@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import torch
 
+from .config import IMITATION_POSE_DRAWS
+
 
 class EpisodeTraces:
     """Per-env trace of the running episode, (N, max_len, ...) tensors, written one step at a
@@ -125,9 +127,18 @@ class GroupedReplay:
     away from the rarer ones (README: the back pose's assisted rise fell from 100 % to 25 %).
     Measured (README, eighth session): equal shares from FIFOs of very unequal size (front
     5,000 samples, the rest ~70-1,100) made the `--desired-kl 0.02` run worse, 0-1 % where it
-    had 36 %; a share by FIFO size is the form left to try."""
+    had 36 %. `draw="size"`: a batch is uniform over all stored samples instead, so only the
+    per-pose capacity (the commonest pose cannot push the others' rises out of the FIFO)
+    differs from one replay. Measured on the same run (ninth session, iterations 1,550 /
+    1,600 / 1,650): "size" 15 / 10 / 11 %, one replay 1 / 2 / 4 %, no self-imitation 36 % at
+    1,650."""
 
-    def __init__(self, groups: int, capacity: int, dims: dict, action_dim: int):
+    DRAWS = IMITATION_POSE_DRAWS
+
+    def __init__(self, groups: int, capacity: int, dims: dict, action_dim: int, draw: str = "equal"):
+        if draw not in self.DRAWS:
+            raise ValueError(f"GroupedReplay draw {draw!r} is not valid; valid: {', '.join(self.DRAWS)}")
+        self.draw = draw
         self.parts = [SuccessReplay(max(1, capacity // groups), dims, action_dim) for _ in range(groups)]
 
     def __len__(self):
@@ -141,11 +152,33 @@ class GroupedReplay:
         self.parts[group].add(obs, actions)
 
     def sample(self, batch: int):
+        if self.draw == "size":
+            return self._sample_uniform(batch)
         full = [p for p in self.parts if len(p)]
         sizes = [batch // len(full) + (1 if j < batch % len(full) else 0) for j in range(len(full))]
         drawn = [p.sample(b) for p, b in zip(full, sizes) if b > 0]
         obs = {k: torch.cat([d[0][k] for d in drawn]) for k in drawn[0][0]}
         return obs, torch.cat([d[1] for d in drawn])
+
+    def _sample_uniform(self, batch: int):
+        """Uniform over the union of the parts' samples (with replacement): an index into the
+        concatenation, mapped to (part, row)."""
+        sizes = torch.tensor([len(p) for p in self.parts])
+        ends = sizes.cumsum(0)
+        idx = torch.randint(int(ends[-1]), (batch,))
+        part = torch.bucketize(idx, ends, right=True)
+        rows = idx - (ends - sizes)[part]
+        keys = list(self.parts[0].obs)
+        obs = {k: torch.empty((batch,) + p0.shape[1:], dtype=p0.dtype)
+               for k, p0 in self.parts[0].obs.items()}
+        actions = torch.empty(batch, self.parts[0].actions.shape[1])
+        for j, p in enumerate(self.parts):
+            sel = part == j
+            if sel.any():
+                for k in keys:
+                    obs[k][sel] = p.obs[k][rows[sel]]
+                actions[sel] = p.actions[rows[sel]]
+        return obs, actions
 
     def state_dict(self):
         return {"parts": [p.state_dict() for p in self.parts]}
