@@ -148,7 +148,8 @@ def build_parser():
     t.add_argument("--self-imitation-per-pose", action="store_true",
                    help="with --self-imitation: one replay per fallen pose (capacity / 4 each), minibatches draw "
                         "from them equally, so the commonest rise does not crowd out the others")
-    t.add_argument("--self-imitation-pose-draw", type=_choice("self-imitation-pose-draw", IMITATION_POSE_DRAWS), default="equal",
+    t.add_argument("--self-imitation-pose-draw", type=_choice("self-imitation-pose-draw", IMITATION_POSE_DRAWS),
+                   default="equal",
                    help="with --self-imitation-per-pose: 'equal' shares per pose (default) or 'size' "
                         "(uniform over all kept samples: only the per-pose capacity differs from one replay)")
     t.add_argument("--out", default=None)

@@ -79,7 +79,8 @@ def test_train_flags_map_onto_train_options():
                               "--assist-spread", "0.9", "--force-withdraw", "height",
                               "--assist-motor-speed", "3", "--max-std", "0.35",
                               "--self-imitation", "0.5", "--self-imitation-max-scale", "0.05",
-                              "--self-imitation-per-pose", "--self-imitation-pose-draw", "size", "--assist-per-pose", "--force-schedule", "adaptive",
+                              "--self-imitation-per-pose", "--self-imitation-pose-draw", "size",
+                              "--assist-per-pose", "--force-schedule", "adaptive",
                               "--adapt-statistic", "episode_success"])
     task, ppo = configs_for(baselines.get("ftsr"), "wheeled_biped", "mujoco", "mixed", 8, 10, 0,
                             train_options(args))

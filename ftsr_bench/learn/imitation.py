@@ -168,15 +168,13 @@ class GroupedReplay:
         idx = torch.randint(int(ends[-1]), (batch,))
         part = torch.bucketize(idx, ends, right=True)
         rows = idx - (ends - sizes)[part]
-        keys = list(self.parts[0].obs)
-        obs = {k: torch.empty((batch,) + p0.shape[1:], dtype=p0.dtype)
-               for k, p0 in self.parts[0].obs.items()}
+        obs = {k: torch.empty((batch,) + v.shape[1:], dtype=v.dtype) for k, v in self.parts[0].obs.items()}
         actions = torch.empty(batch, self.parts[0].actions.shape[1])
         for j, p in enumerate(self.parts):
             sel = part == j
             if sel.any():
-                for k in keys:
-                    obs[k][sel] = p.obs[k][rows[sel]]
+                for k, buf in obs.items():
+                    buf[sel] = p.obs[k][rows[sel]]
                 actions[sel] = p.actions[rows[sel]]
         return obs, actions
 
