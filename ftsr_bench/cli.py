@@ -96,6 +96,11 @@ def build_parser():
                    help="adaptive schedule: initial s (e.g. when continuing from an assisted policy)")
     t.add_argument("--adapt-band", type=_band, default=(0.3, 0.5), metavar="LOW,HIGH",
                    help="adaptive schedule: raise s below LOW, lower it above HIGH (of the --adapt-statistic, smoothed)")
+    t.add_argument("--adapt-stall", type=_range("adapt-stall", 0, 100000), default=0, metavar="N",
+                   help="adaptive schedule: when the band has not taken s to a new low for N iterations, "
+                        "s <- s x --adapt-stall-factor, kept as a ceiling, with a fresh optimizer (0 = off)")
+    t.add_argument("--adapt-stall-factor", type=_range("adapt-stall-factor", 0.01, 0.99, float), default=0.5,
+                   help="the stall step's factor on s (default 0.5)")
     t.add_argument("--pose-curriculum", action="store_true",
                    help="sample the fallen poses the policy still fails more often (weights 1 - success + 0.2)")
     t.add_argument("--assist-dropout", type=_range("assist-dropout", 0.0, 1.0, float), default=0.0,

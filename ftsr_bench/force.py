@@ -55,6 +55,13 @@ class ForceGuidanceConfig:
     # the help shrinks towards the lying heights (at s = 0 nothing above h_floor is helped)
     withdraw: str = "scale"
     h_floor: float = 0.1        # m, below the base height of a lying robot
+    # stall step (adaptive only; 0 = off): when the band has not taken s to a new low for
+    # `adapt_stall` updates, s <- s * `adapt_stall_factor`, the new s becomes a ceiling the band
+    # cannot raise it above, and the learner starts a fresh optimizer. This is what the staged
+    # phases did by hand at their boundaries (README: --force-scale-start 0.45 -> 0.145 -> 0.085
+    # -> 0.07, a fresh optimizer each), where every one-command run's band held s at ~0.3
+    adapt_stall: int = 0
+    adapt_stall_factor: float = 0.5
 
     def __post_init__(self):
         if self.schedule not in FORCE_SCHEDULES:
@@ -71,6 +78,12 @@ class ForceGuidanceConfig:
         if not (0 < self.adapt_step <= 1 and 0 <= self.adapt_low <= self.adapt_high <= 1):
             raise ValueError(f"ForceGuidanceConfig adapt_step {self.adapt_step} must be in (0, 1] and "
                              f"0 <= adapt_low {self.adapt_low} <= adapt_high {self.adapt_high} <= 1")
+        if self.adapt_stall < 0 or not 0 < self.adapt_stall_factor < 1:
+            raise ValueError(f"ForceGuidanceConfig adapt_stall {self.adapt_stall} must be >= 0 (0 = off) and "
+                             f"adapt_stall_factor {self.adapt_stall_factor} in (0, 1)")
+        if self.adapt_stall and self.schedule != "adaptive":
+            raise ValueError(f"ForceGuidanceConfig.adapt_stall = {self.adapt_stall} needs schedule 'adaptive', "
+                             f"not {self.schedule!r}")
         for name in ("f_max", "mu", "t_max"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"ForceGuidanceConfig.{name} = {getattr(self, name)} must be >= 0")
@@ -107,11 +120,18 @@ class AdaptiveScale:
     With the paper's fixed decay every run here floated on the assist and then collapsed
     (fraction above h2 from ~0.5 to 0) while s fell from 0.4 to 0.25: assistance was withdrawn
     faster than the policy adapted (REFERENCE.md's prototype saw the same). This rule holds s
-    where the policy still succeeds and lowers it only after it does."""
+    where the policy still succeeds and lowers it only after it does.
+
+    With `cfg.adapt_stall` > 0 it also counts the updates since s last reached a new low
+    (`since_low`); at `adapt_stall` of them s is multiplied by `adapt_stall_factor` (set to 0
+    below one `adapt_step`), that value becomes the `ceiling` of s from then on, and `dropped`
+    is True for that update (the learner resets its optimizer on it)."""
 
     def __init__(self, cfg: ForceGuidanceConfig, smoothing: float = 0.3):
         self.cfg, self.smoothing = cfg, smoothing
         self.scale, self.ema = cfg.adapt_start, None
+        self.ceiling, self.low, self.since_low, self.stall_drops = 1.0, cfg.adapt_start, 0, 0
+        self.dropped = False
 
     def update(self, statistic: float, weight: float = 1.0) -> float:
         """statistic: this rollout's value of `cfg.adapt_statistic` (a fraction in [0, 1]);
@@ -122,14 +142,30 @@ class AdaptiveScale:
         if self.ema > self.cfg.adapt_high:
             self.scale = max(0.0, self.scale - self.cfg.adapt_step)
         elif self.ema < self.cfg.adapt_low:
-            self.scale = min(1.0, self.scale + self.cfg.adapt_step)
+            self.scale = min(self.ceiling, self.scale + self.cfg.adapt_step)
+        self.dropped = False
+        if self.cfg.adapt_stall:
+            if self.scale < self.low - 1e-9:
+                self.low, self.since_low = self.scale, 0
+            else:
+                self.since_low += 1
+            if self.since_low >= self.cfg.adapt_stall and self.scale > 0:
+                s = self.scale * self.cfg.adapt_stall_factor
+                self.scale = s if s >= self.cfg.adapt_step else 0.0
+                self.ceiling = self.low = self.scale
+                self.since_low, self.dropped = 0, True
+                self.stall_drops += 1
         return self.scale
 
     def state_dict(self):
-        return {"scale": self.scale, "ema": self.ema}
+        return {"scale": self.scale, "ema": self.ema, "ceiling": self.ceiling, "low": self.low,
+                "since_low": self.since_low, "stall_drops": self.stall_drops}
 
     def load_state_dict(self, d):
         self.scale, self.ema = float(d["scale"]), (None if d["ema"] is None else float(d["ema"]))
+        # checkpoints from before the stall step: no ceiling, the count starts at the saved s
+        self.ceiling, self.low = float(d.get("ceiling", 1.0)), float(d.get("low", self.scale))
+        self.since_low, self.stall_drops = int(d.get("since_low", 0)), int(d.get("stall_drops", 0))
 
 
 def assist_wrench(height, h_cmd, quat, iteration, cfg: ForceGuidanceConfig, scale=None):

@@ -513,6 +513,9 @@ class FallRecoveryTask:
         stats = {"frac_above_h1": s1 / cnt, "frac_above_h2": s2 / cnt, "mean_force": fsum / cnt}
         hs, hc = self._stats_helped   # NaN when no assisted env-step was actuated (the CSV keeps the column)
         stats["assisted_frac_above_h2"] = float(hs / hc) if hc > 0 else float("nan")
+        schedules = self.pose_adaptive or ([self.adaptive] if self.adaptive is not None else [])
+        for a in schedules:   # `dropped` reports this rollout's update only
+            a.dropped = False
         if self._stats[3] > 0:   # a rollout entirely inside the unactuated window says nothing
             self.schedule.update(stats["frac_above_h1"], stats["frac_above_h2"], stats["mean_force"])
             # the first episodes (all started lying at once, cut short by stagger_start) say
@@ -535,6 +538,9 @@ class FallRecoveryTask:
                         self.adaptive.update(stats["assisted_frac_above_h2"])
                 elif ep_stats[0] > 0:     # fraction of assisted episodes that ended standing
                     self.adaptive.update(ep_stats[1] / ep_stats[0])
+        if c.force.adapt_stall and schedules:   # the stall step (ForceGuidanceConfig.adapt_stall)
+            stats["stall_dropped"] = any(a.dropped for a in schedules)
+            stats["stall_drops"] = sum(a.stall_drops for a in schedules)
         if ep_stats[0] > 0:
             stats["assisted_episode_success"] = float(ep_stats[1] / ep_stats[0])
         if self._ep_stats_off[0] > 0:   # the training policy's unassisted success (assist dropout)

@@ -29,6 +29,9 @@ def cli(*args, timeout=300):
     (["train", "--self-imitation-pose-draw", "pose"], "valid choices: equal, size"),
     (["train", "--self-imitation", "1", "--self-imitation-pose-draw", "size", "--iterations", "1"],
      "imitation_pose_draw = 'size' is not valid; valid: 'equal' unless imitation_per_pose"),
+    (["train", "--adapt-stall", "100", "--iterations", "1"],
+     "adapt_stall = 100 needs schedule 'adaptive', not 'time'"),
+    (["train", "--adapt-stall-factor", "1.5"], "adapt-stall-factor 1.5 out of range"),
     (["train", "--eval-terrain", "lava"], "unknown terrain 'lava'; valid choices: flat"),
     (["train", "--reset-std", "0.3", "--iterations", "1"], "needs init_from"),
     (["train", "--reset-std", "0.3", "--resume", "--out", "{tmp}"], "does not apply to a resume"),
@@ -81,7 +84,8 @@ def test_train_flags_map_onto_train_options():
                               "--self-imitation", "0.5", "--self-imitation-max-scale", "0.05",
                               "--self-imitation-per-pose", "--self-imitation-pose-draw", "size",
                               "--assist-per-pose", "--force-schedule", "adaptive",
-                              "--adapt-statistic", "episode_success"])
+                              "--adapt-statistic", "episode_success", "--adapt-stall", "150",
+                              "--adapt-stall-factor", "0.4"])
     task, ppo = configs_for(baselines.get("ftsr"), "wheeled_biped", "mujoco", "mixed", 8, 10, 0,
                             train_options(args))
     assert (ppo.entropy_coef, ppo.learning_rate, ppo.desired_kl, ppo.max_std) == (0.002, 1e-4, 0.02, 0.35)
@@ -90,3 +94,4 @@ def test_train_flags_map_onto_train_options():
     assert task.assist_per_pose and task.force.schedule == "adaptive"
     assert (task.assist_dropout, task.episode_s, task.force.adapt_low, task.force.adapt_high) == (0.3, 6.0, 0.5, 0.7)
     assert task.assist_spread == 0.9 and task.force.withdraw == "height" and task.assist_motor_speed == 3.0
+    assert (task.force.adapt_stall, task.force.adapt_stall_factor) == (150, 0.4)

@@ -127,6 +127,44 @@ def test_adaptive_scale_follows_success():
     assert np.isclose(f[0, 2], 400 * (1 - np.exp(-8.0 * 0.3)) * 0.25)
 
 
+def test_stall_step_lowers_s_and_keeps_it_as_a_ceiling():
+    cfg = ForceGuidanceConfig(schedule="adaptive", adapt_step=0.1, adapt_high=0.75, adapt_low=0.5,
+                              adapt_stall=3, adapt_stall_factor=0.5)
+    a = AdaptiveScale(cfg, smoothing=1.0)
+    a.update(0.9)                                       # 0.9: a new low, the count restarts
+    assert (a.scale, a.since_low, a.dropped) == (pytest.approx(0.9), 0, False)
+    a.update(0.6)
+    a.update(0.2)                                       # held, then raised to 1.0: no new low
+    assert (a.since_low, a.dropped) == (2, False)
+    a.update(0.6)                                       # third update without a new low: the step
+    assert a.dropped and a.scale == pytest.approx(0.5) and a.ceiling == pytest.approx(0.5)
+    assert (a.stall_drops, a.since_low) == (1, 0)
+    a.update(0.0)                                       # failing: the band may not raise s above the ceiling
+    assert a.scale == pytest.approx(0.5) and not a.dropped
+    a.update(0.9)                                       # withdrawing still works under it
+    assert a.scale == pytest.approx(0.4) and a.low == pytest.approx(0.4)
+    b = AdaptiveScale(cfg, smoothing=1.0)
+    b.load_state_dict(a.state_dict())                   # exact resume: ceiling and count too
+    assert (b.scale, b.ceiling, b.low, b.since_low, b.stall_drops) == (a.scale, a.ceiling, a.low, a.since_low, 1)
+    for _ in range(3):
+        a.update(0.6)
+    assert a.scale == pytest.approx(0.2) and a.stall_drops == 2
+    # below one adapt_step the step ends the help, and s = 0 is not stepped again
+    d = AdaptiveScale(ForceGuidanceConfig(schedule="adaptive", adapt_step=0.1, adapt_high=0.75, adapt_low=0.5,
+                                          adapt_stall=1, adapt_stall_factor=0.05), smoothing=1.0)
+    for _ in range(4):
+        d.update(0.6)
+    assert d.scale == 0.0 and d.stall_drops == 1
+    # off (the default): the band alone, and no ceiling
+    c = AdaptiveScale(ForceGuidanceConfig(schedule="adaptive", adapt_step=0.1, adapt_high=0.75, adapt_low=0.5),
+                      smoothing=1.0)
+    for _ in range(10):
+        c.update(0.6)
+    assert c.scale == 1.0 and c.stall_drops == 0
+    with pytest.raises(ValueError, match="adapt_stall_factor 1.0 in"):
+        ForceGuidanceConfig(schedule="adaptive", adapt_stall=10, adapt_stall_factor=1.0)
+
+
 def test_adaptive_smoothing():
     cfg = ForceGuidanceConfig(schedule="adaptive", adapt_step=0.1, adapt_high=0.75, adapt_low=0.5)
     a = AdaptiveScale(cfg, smoothing=0.3)
