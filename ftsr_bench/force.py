@@ -55,8 +55,8 @@ class ForceGuidanceConfig:
     # the help shrinks towards the lying heights (at s = 0 nothing above h_floor is helped)
     withdraw: str = "scale"
     h_floor: float = 0.1        # m, below the base height of a lying robot
-    # stall step (adaptive only; 0 = off): when the band has not taken s to a new low for
-    # `adapt_stall` updates, s <- s * `adapt_stall_factor`, the new s becomes a ceiling the band
+    # stall step (adaptive only; 0 = off): when the band has held s (statistic >= adapt_low)
+    # for `adapt_stall` updates without a new low, s <- s * `adapt_stall_factor`, the new s becomes a ceiling the band
     # cannot raise it above, and the learner starts a fresh optimizer. This is what the staged
     # phases did by hand at their boundaries (README: --force-scale-start 0.45 -> 0.145 -> 0.085
     # -> 0.07, a fresh optimizer each), where every one-command run's band held s at ~0.3
@@ -122,8 +122,9 @@ class AdaptiveScale:
     faster than the policy adapted (REFERENCE.md's prototype saw the same). This rule holds s
     where the policy still succeeds and lowers it only after it does.
 
-    With `cfg.adapt_stall` > 0 it also counts the updates since s last reached a new low
-    (`since_low`); at `adapt_stall` of them s is multiplied by `adapt_stall_factor` (set to 0
+    With `cfg.adapt_stall` > 0 it also counts the updates since s last reached a new low on
+    which the smoothed statistic was at or above the band's low end (`since_low`: the band held
+    s; updates below it, the policy failing, do not count); at `adapt_stall` of them s is multiplied by `adapt_stall_factor` (set to 0
     below one `adapt_step`), that value becomes the `ceiling` of s from then on, and `dropped`
     is True for that update (the learner resets its optimizer on it)."""
 
@@ -147,7 +148,7 @@ class AdaptiveScale:
         if self.cfg.adapt_stall:
             if self.scale < self.low - 1e-9:
                 self.low, self.since_low = self.scale, 0
-            else:
+            elif self.ema >= self.cfg.adapt_low:   # a stall is the band holding s, not the policy failing
                 self.since_low += 1
             if self.since_low >= self.cfg.adapt_stall and self.scale > 0:
                 s = self.scale * self.cfg.adapt_stall_factor

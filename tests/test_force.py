@@ -133,10 +133,12 @@ def test_stall_step_lowers_s_and_keeps_it_as_a_ceiling():
     a = AdaptiveScale(cfg, smoothing=1.0)
     a.update(0.9)                                       # 0.9: a new low, the count restarts
     assert (a.scale, a.since_low, a.dropped) == (pytest.approx(0.9), 0, False)
+    a.update(0.6)                                       # held by the band: counts
+    a.update(0.2)                                       # failing (raised to 1.0): does not count
+    assert (a.scale, a.since_low, a.dropped) == (1.0, 1, False)
     a.update(0.6)
-    a.update(0.2)                                       # held, then raised to 1.0: no new low
     assert (a.since_low, a.dropped) == (2, False)
-    a.update(0.6)                                       # third update without a new low: the step
+    a.update(0.6)                                       # third held update without a new low: the step
     assert a.dropped and a.scale == pytest.approx(0.5) and a.ceiling == pytest.approx(0.5)
     assert (a.stall_drops, a.since_low) == (1, 0)
     a.update(0.0)                                       # failing: the band may not raise s above the ceiling
