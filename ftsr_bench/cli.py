@@ -101,6 +101,9 @@ def build_parser():
                         "s <- s x --adapt-stall-factor, kept as a ceiling, with a fresh optimizer (0 = off)")
     t.add_argument("--adapt-stall-factor", type=_range("adapt-stall-factor", 0.01, 0.99, float), default=0.5,
                    help="the stall step's factor on s (default 0.5)")
+    t.add_argument("--adapt-stall-ceiling", action=argparse.BooleanOptionalAction, default=True,
+                   help="keep the stepped s as a ceiling the band cannot raise s above (default); "
+                        "--no-adapt-stall-ceiling lets the band give the help back")
     t.add_argument("--pose-curriculum", action="store_true",
                    help="sample the fallen poses the policy still fails more often (weights 1 - success + 0.2)")
     t.add_argument("--assist-dropout", type=_range("assist-dropout", 0.0, 1.0, float), default=0.0,

@@ -62,6 +62,9 @@ class ForceGuidanceConfig:
     # -> 0.07, a fresh optimizer each), where every one-command run's band held s at ~0.3
     adapt_stall: int = 0
     adapt_stall_factor: float = 0.5
+    # the stepped s as a ceiling (the band can lower s, not raise it above); False: the band may
+    # give the help back at its own pace (the step is then a probe of lower help)
+    adapt_stall_ceiling: bool = True
 
     def __post_init__(self):
         if self.schedule not in FORCE_SCHEDULES:
@@ -125,7 +128,8 @@ class AdaptiveScale:
     With `cfg.adapt_stall` > 0 it also counts the updates since s last reached a new low on
     which the smoothed statistic was at or above the band's low end (`since_low`: the band held
     s; updates below it, the policy failing, do not count); at `adapt_stall` of them s is multiplied by `adapt_stall_factor` (set to 0
-    below one `adapt_step`), that value becomes the `ceiling` of s from then on, and `dropped`
+    below one `adapt_step`), that value becomes the `ceiling` of s from then on (unless
+    `cfg.adapt_stall_ceiling` is False), and `dropped`
     is True for that update (the learner resets its optimizer on it)."""
 
     def __init__(self, cfg: ForceGuidanceConfig, smoothing: float = 0.3):
@@ -153,7 +157,9 @@ class AdaptiveScale:
             if self.since_low >= self.cfg.adapt_stall and self.scale > 0:
                 s = self.scale * self.cfg.adapt_stall_factor
                 self.scale = s if s >= self.cfg.adapt_step else 0.0
-                self.ceiling = self.low = self.scale
+                self.low = self.scale
+                if self.cfg.adapt_stall_ceiling:
+                    self.ceiling = self.scale
                 self.since_low, self.dropped = 0, True
                 self.stall_drops += 1
         return self.scale

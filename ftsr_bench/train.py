@@ -40,6 +40,7 @@ class TrainOptions:
     adapt_statistic: str = "frac_above_h2"
     adapt_stall: int = 0                  # stall step after this many updates without a new low of s (0 = off)
     adapt_stall_factor: float = 0.5       # ... s <- s x this, and a ceiling (ForceGuidanceConfig.adapt_stall)
+    adapt_stall_ceiling: bool = True      # ... the stepped s as a ceiling on what the band may give back
     force_withdraw: str = "scale"         # what s withdraws: "scale" (Eq. 4) or "height" (ForceGuidanceConfig)
     initial_stage: int = 0
     episode_s: float | None = None        # training episode length (the lying-idle limit stays 10 s)
@@ -76,7 +77,8 @@ def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
                                 schedule=o.force_schedule, adapt_start=o.force_scale_start,
                                 adapt_low=o.adapt_band[0], adapt_high=o.adapt_band[1],
                                 adapt_statistic=o.adapt_statistic, withdraw=o.force_withdraw,
-                                adapt_stall=o.adapt_stall, adapt_stall_factor=o.adapt_stall_factor)
+                                adapt_stall=o.adapt_stall, adapt_stall_factor=o.adapt_stall_factor,
+                                adapt_stall_ceiling=o.adapt_stall_ceiling)
     from .force import ForceCurriculumConfig
     curriculum = ForceCurriculumConfig(f_start=round(0.6 * mass * 9.81, 1), success_height=spec.success_height)
     task_kw = dict(robot=robot, backend=backend, terrain=terrain, num_envs=num_envs, seed=seed,

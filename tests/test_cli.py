@@ -85,7 +85,7 @@ def test_train_flags_map_onto_train_options():
                               "--self-imitation-per-pose", "--self-imitation-pose-draw", "size",
                               "--assist-per-pose", "--force-schedule", "adaptive",
                               "--adapt-statistic", "episode_success", "--adapt-stall", "150",
-                              "--adapt-stall-factor", "0.4"])
+                              "--adapt-stall-factor", "0.4", "--no-adapt-stall-ceiling"])
     task, ppo = configs_for(baselines.get("ftsr"), "wheeled_biped", "mujoco", "mixed", 8, 10, 0,
                             train_options(args))
     assert (ppo.entropy_coef, ppo.learning_rate, ppo.desired_kl, ppo.max_std) == (0.002, 1e-4, 0.02, 0.35)
@@ -94,4 +94,4 @@ def test_train_flags_map_onto_train_options():
     assert task.assist_per_pose and task.force.schedule == "adaptive"
     assert (task.assist_dropout, task.episode_s, task.force.adapt_low, task.force.adapt_high) == (0.3, 6.0, 0.5, 0.7)
     assert task.assist_spread == 0.9 and task.force.withdraw == "height" and task.assist_motor_speed == 3.0
-    assert (task.force.adapt_stall, task.force.adapt_stall_factor) == (150, 0.4)
+    assert (task.force.adapt_stall, task.force.adapt_stall_factor, task.force.adapt_stall_ceiling) == (150, 0.4, False)

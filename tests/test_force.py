@@ -157,6 +157,13 @@ def test_stall_step_lowers_s_and_keeps_it_as_a_ceiling():
     for _ in range(4):
         d.update(0.6)
     assert d.scale == 0.0 and d.stall_drops == 1
+    # without the ceiling the band gives the help back after the step
+    e = AdaptiveScale(ForceGuidanceConfig(schedule="adaptive", adapt_step=0.1, adapt_high=0.75, adapt_low=0.5,
+                                          adapt_stall=1, adapt_stall_ceiling=False), smoothing=1.0)
+    e.update(0.6)                                       # held: the step, to 0.5
+    assert e.dropped and e.scale == pytest.approx(0.5) and e.ceiling == 1.0
+    e.update(0.2)
+    assert e.scale == pytest.approx(0.6) and not e.dropped
     # off (the default): the band alone, and no ceiling
     c = AdaptiveScale(ForceGuidanceConfig(schedule="adaptive", adapt_step=0.1, adapt_high=0.75, adapt_low=0.5),
                       smoothing=1.0)
