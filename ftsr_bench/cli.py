@@ -97,8 +97,8 @@ def build_parser():
     t.add_argument("--adapt-band", type=_band, default=(0.3, 0.5), metavar="LOW,HIGH",
                    help="adaptive schedule: raise s below LOW, lower it above HIGH (of the --adapt-statistic, smoothed)")
     t.add_argument("--adapt-stall", type=_range("adapt-stall", 0, 100000), default=0, metavar="N",
-                   help="adaptive schedule: when the band has not taken s to a new low for N iterations, "
-                        "s <- s x --adapt-stall-factor, kept as a ceiling, with a fresh optimizer (0 = off)")
+                   help="adaptive schedule: when the band has held s (statistic >= LOW) for N iterations without "
+                        "a new low, s <- s x --adapt-stall-factor, kept as a ceiling, fresh optimizers (0 = off)")
     t.add_argument("--adapt-stall-factor", type=_range("adapt-stall-factor", 0.01, 0.99, float), default=0.5,
                    help="the stall step's factor on s (default 0.5)")
     t.add_argument("--adapt-stall-ceiling", action=argparse.BooleanOptionalAction, default=True,

@@ -56,10 +56,12 @@ class ForceGuidanceConfig:
     withdraw: str = "scale"
     h_floor: float = 0.1        # m, below the base height of a lying robot
     # stall step (adaptive only; 0 = off): when the band has held s (statistic >= adapt_low)
-    # for `adapt_stall` updates without a new low, s <- s * `adapt_stall_factor`, the new s becomes a ceiling the band
-    # cannot raise it above, and the learner starts a fresh optimizer. This is what the staged
-    # phases did by hand at their boundaries (README: --force-scale-start 0.45 -> 0.145 -> 0.085
-    # -> 0.07, a fresh optimizer each), where every one-command run's band held s at ~0.3
+    # for `adapt_stall` updates without a new low, s <- s * `adapt_stall_factor`, the new s a
+    # ceiling the band cannot raise it above, and the learner starts a fresh optimizer: what the
+    # staged phases did by hand at their boundaries (README: --force-scale-start 0.45 -> 0.145
+    # -> 0.085 -> 0.07, a fresh optimizer each), where every one-command run's band held s at
+    # ~0.3. Measured on the --desired-kl 0.02 row (README "Results"): with the ceiling the
+    # assisted rise was lost after a step of x 0.5 or x 0.8
     adapt_stall: int = 0
     adapt_stall_factor: float = 0.5
     # the stepped s as a ceiling (the band can lower s, not raise it above); False: the band may
@@ -127,10 +129,10 @@ class AdaptiveScale:
 
     With `cfg.adapt_stall` > 0 it also counts the updates since s last reached a new low on
     which the smoothed statistic was at or above the band's low end (`since_low`: the band held
-    s; updates below it, the policy failing, do not count); at `adapt_stall` of them s is multiplied by `adapt_stall_factor` (set to 0
-    below one `adapt_step`), that value becomes the `ceiling` of s from then on (unless
-    `cfg.adapt_stall_ceiling` is False), and `dropped`
-    is True for that update (the learner resets its optimizer on it)."""
+    s; updates below it, the policy failing, do not count). At `adapt_stall` of them s is
+    multiplied by `adapt_stall_factor` (set to 0 below one `adapt_step`), that value becomes the
+    `ceiling` of s from then on (unless `cfg.adapt_stall_ceiling` is False), and `dropped` is
+    True for that update (the learner resets its optimizers on it)."""
 
     def __init__(self, cfg: ForceGuidanceConfig, smoothing: float = 0.3):
         self.cfg, self.smoothing = cfg, smoothing

@@ -38,7 +38,7 @@ class TrainOptions:
     force_scale_start: float = 1.0        # adaptive: initial s
     adapt_band: tuple[float, float] = (0.3, 0.5)
     adapt_statistic: str = "frac_above_h2"
-    adapt_stall: int = 0                  # stall step after this many updates without a new low of s (0 = off)
+    adapt_stall: int = 0                  # stall step after this many held updates without a new low of s (0 = off)
     adapt_stall_factor: float = 0.5       # ... s <- s x this, and a ceiling (ForceGuidanceConfig.adapt_stall)
     adapt_stall_ceiling: bool = True      # ... the stepped s as a ceiling on what the band may give back
     force_withdraw: str = "scale"         # what s withdraws: "scale" (Eq. 4) or "height" (ForceGuidanceConfig)
