@@ -165,6 +165,13 @@ class Logger:
         new = self.fields is None
         if new:
             self.fields = list(row)
+        elif any(k not in self.fields for k in row):
+            # a statistic first reported after row 1 (or new since the run resumed from): a
+            # column of its own, blank in the rows before, instead of being dropped
+            self.fields += [k for k in row if k not in self.fields]
+            with open(self.csv_path, newline="") as f:
+                old = list(csv.reader(f))[1:]
+            write_csv(self.csv_path, [self.fields, *[r + [""] * (len(self.fields) - len(r)) for r in old]])
         with open(self.csv_path, "a", newline="") as f:
             w = csv.DictWriter(f, fieldnames=self.fields, extrasaction="ignore")
             if new:

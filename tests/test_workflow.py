@@ -178,6 +178,23 @@ def test_progress_csv_has_each_iteration_once_after_resume(tmp_path):
     assert [(e.step, e.value) for e in acc.Scalars("loss")] == [(1, 7.0)]
 
 
+def test_a_statistic_first_reported_later_gets_its_column(tmp_path):
+    """progress.csv's header is the first row's keys; a key that comes later (a statistic with
+    nothing to report in the first rollout, or one a resumed run adds) is appended as a column,
+    blank in the rows before, not dropped."""
+    import csv
+    from ftsr_bench.train import Logger
+    log = Logger(tmp_path, resume=False)
+    log.log(1, {"loss": 7.0})
+    log.log(2, {"loss": 8.0, "force/stall_drops": 1.0})
+    log.log(3, {"force/stall_drops": 2.0, "loss": 9.0})
+    log.close()
+    rows = list(csv.DictReader(open(tmp_path / "progress.csv")))
+    assert list(rows[0]) == ["iteration", "loss", "time/train_total_s", "force/stall_drops"]
+    assert [(r["iteration"], r["loss"], r["force/stall_drops"]) for r in rows] == [
+        ("1", "7.0", ""), ("2", "8.0", "1.0"), ("3", "9.0", "2.0")]
+
+
 def test_training_time_is_summed_across_a_resume(tmp_path):
     """progress.csv carries the cumulative iteration time (collection + update), the clock of
     "within N minutes of training"; a resume continues it from the checkpoint's row."""
