@@ -165,15 +165,15 @@ class Logger:
         new = self.fields is None
         if new:
             self.fields = list(row)
-        elif any(k not in self.fields for k in row):
+        elif added := [k for k in row if k not in self.fields]:
             # a statistic first reported after row 1 (or new since the run resumed from): a
             # column of its own, blank in the rows before, instead of being dropped
-            self.fields += [k for k in row if k not in self.fields]
+            self.fields += added
             with open(self.csv_path, newline="") as f:
                 old = list(csv.reader(f))[1:]
             write_csv(self.csv_path, [self.fields, *[r + [""] * (len(self.fields) - len(r)) for r in old]])
-        with open(self.csv_path, "a", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=self.fields, extrasaction="ignore")
+        with open(self.csv_path, "a", newline="") as f:   # every key of the row is a column now
+            w = csv.DictWriter(f, fieldnames=self.fields)
             if new:
                 w.writeheader()
             w.writerow(row)
