@@ -63,7 +63,7 @@ def build_parser():
     from .config import ASSIST_OBSERVERS, FRICTION_COMBINE, POSES, RESTITUTION_COMBINE
     from .evaluate import EVAL_FRICTION_COMBINE, EVAL_RESTITUTION_COMBINE
     from .force import ADAPT_STATISTICS, FORCE_SCHEDULES, WITHDRAW_MODES
-    from .learn.config import IMITATION_POSE_DRAWS, NETWORK_PRESETS, UPDATE_PRECISIONS
+    from .learn.config import IMITATION_POSE_DRAWS, NETWORK_PRESETS, SYMMETRIES, UPDATE_PRECISIONS
     from .terrain import TERRAIN_NAMES
     import baselines
 
@@ -147,6 +147,12 @@ def build_parser():
                         "learning rate falls above twice it and rises below half")
     t.add_argument("--max-std", type=_range("max-std", 0.05, 7.0, float), default=None,
                    help="cap on the policy std (log std projected after every optimizer step; default none)")
+    t.add_argument("--symmetry", type=_choice("symmetry", SYMMETRIES), default="none",
+                   help="augment: left-right symmetry in the update: a mirror loss on the actor's mean and the "
+                        "mirrored samples in the critics' and the student encoder's regressions (~2x the update "
+                        "time; default none)")
+    t.add_argument("--symmetry-coef", type=_range("symmetry-coef", 0.0, 100.0, float), default=1.0,
+                   help="with --symmetry augment: weight of the mirror loss (default 1)")
     t.add_argument("--self-imitation", type=_range("self-imitation", 0.0, 100.0, float), default=0.0, metavar="COEF",
                    help="self-imitation: the actor is also pulled (weight COEF) toward its actions in the training "
                         "episodes that got up unassisted (default 0 = off)")

@@ -69,6 +69,10 @@ class FallRecoveryVectorEnv(VectorEnv):
         return (np.clip(obs["policy"], -OBS_BOUND, OBS_BOUND).astype(np.float32), reward.astype(np.float64),
                 term, trunc, info)
 
+    def mirror_maps(self):
+        """The task's left-right mirror of each observation group and the action (symmetry.py)."""
+        return self.task.mirror_maps()
+
     def render(self):
         return self.task.backend.render(0)
 

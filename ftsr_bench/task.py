@@ -35,6 +35,9 @@ Student input: the last H = 5 `o_t`, oldest first, zeroed at reset, one frame pe
 Actions (J): legs q* = q0 + scale * a (or q + beta * scale * a with relative actions), wheels
 v* = scale * a (|a| = 1 ~ 10 rad/s ~ 0.9 m/s); clipped to +-action_clip.
 
+Left-right mirror of every group above and of the action: `mirror_maps()` (signed
+permutations, `symmetry.py`).
+
 Training-only options (`TaskConfig`; the evaluation protocol switches them all off):
 | option           | effect                                                                   |
 |------------------|--------------------------------------------------------------------------|
@@ -59,6 +62,7 @@ from .config import GROUND_FRICTION, GROUND_RESTITUTION, POSES, TaskConfig
 from .force import AdaptiveScale, ForceCurriculum, assist_costs, assist_wrench, time_factor
 from .rewards import RewardInputs, RewardTable, StageSchedule
 from .rotations import projected_gravity, quat_from_euler, quat_rotate_inverse, yaw_of
+from .symmetry import POLAR, PSEUDO, QUAT, SignedPermutation, grid_mirror, joint_mirror, link_mirror, vectors
 from .terrain import Terrain
 
 POLICY_DT = 0.02
@@ -309,6 +313,41 @@ class FallRecoveryTask:
                     lo[i], hi[i] = float(lim.group(1)), float(lim.group(2))
             self._limits = (lo, hi)
         return self._limits
+
+    def _roll_axis_joints(self):
+        """Joints whose axis (from the URDF) is not along y: their angle changes sign in a mirror."""
+        text = open(self.spec.urdf_path).read()
+        out = []
+        for j in self.spec.joint_names:
+            m = re.search(rf'<joint name="{j}"[^>]*>.*?</joint>', text, re.S)
+            ax = m and re.search(r'<axis xyz="([^"]+)"', m.group(0))
+            axis = np.array([float(v) for v in ax.group(1).split()]) if ax else np.array([1.0, 0.0, 0.0])
+            if abs(axis[1]) < 0.5:
+                out.append(j)
+        return tuple(out)
+
+    def mirror_maps(self) -> dict:
+        """The left-right mirror of each observation group and of the action as signed
+        permutations (`symmetry.py`; slot layouts in this module's docstring)."""
+        sp = self.spec
+        joints = joint_mirror(sp.joint_names, self._roll_axis_joints())
+        legs = list(self.leg_idx)
+        leg_perm = np.array([legs.index(joints.perm[i]) for i in legs])
+        leg = SignedPermutation(leg_perm, joints.sign[legs])
+        sg = SignedPermutation.signs
+        policy = SignedPermutation.concat(sg(PSEUDO), sg(POLAR), sg((1.0, -1.0, -1.0)), leg, joints, joints)
+        wrench = SignedPermutation.concat(sg(POLAR), sg(PSEUDO))
+        teacher = SignedPermutation.concat(
+            vectors(link_mirror(sp.foot_links), POLAR), sg((1.0,)), sg(POLAR), sg(QUAT), sg(POLAR), sg(PSEUDO),
+            wrench)
+        critic = [grid_mirror(len(GRID_X), len(GRID_Y)), sg((1.0,)), sg(POLAR)]
+        if self.cfg.assist_observed == "critic":
+            critic.append(wrench)
+        maps = {"policy": policy, "teacher": teacher, "critic": SignedPermutation.concat(*critic),
+                "history": policy.tile(self.history.shape[1]), "action": joints}
+        assert len(policy) == self.obs_dim and len(teacher) == self.teacher_dim
+        assert len(maps["critic"]) == self.critic_dim
+        return maps
 
     # -- derived quantities -------------------------------------------------------------------
     def _refresh_derived(self):

@@ -9,6 +9,7 @@ NETWORK_PRESETS = {
 }
 UPDATE_PRECISIONS = ("float32", "bfloat16")
 IMITATION_POSE_DRAWS = ("equal", "size")   # learn/imitation.py GroupedReplay
+SYMMETRIES = ("none", "augment")
 
 
 @dataclass(frozen=True)
@@ -62,6 +63,11 @@ class PPOConfig:
     imitation_tail: int = 50            # steps kept after the first above the success height (1 s)
     imitation_per_pose: bool = False    # one FIFO per fallen pose (capacity / 4 each)
     imitation_pose_draw: str = "equal"  # with per_pose: "equal" shares per pose, or "size" (uniform over samples)
+    # left-right symmetry (ftsr_bench/symmetry.py, PPO.mirror_losses): "augment" adds the
+    # mirror loss on the actor mean (weight symmetry_coef) and the mirrored samples to the
+    # critics' and E_s's regressions (~1.6x the update's FLOPs); the env must provide mirror_maps()
+    symmetry: str = "none"
+    symmetry_coef: float = 1.0
     device: str = "cpu"
     torch_threads: int = 0              # 0: all cores
     # matmuls of the update's forward/backward passes in bfloat16 (torch.autocast; weights,
@@ -98,6 +104,8 @@ class PPOConfig:
               self.imitation_pose_draw, "'equal' unless imitation_per_pose (the draw is among per-pose FIFOs)")
         check(len(self.group_weights) == len(self.reward_groups), "group_weights", self.group_weights,
               "one weight per reward group")
+        check(self.symmetry_coef >= 0, "symmetry_coef", self.symmetry_coef, ">= 0")
+        check(self.symmetry in SYMMETRIES, "symmetry", self.symmetry, ", ".join(SYMMETRIES))
         check(self.update_precision in UPDATE_PRECISIONS, "update_precision", self.update_precision,
               ", ".join(UPDATE_PRECISIONS))
         check(self.device.split(":")[0] in ("cpu", "cuda"), "device", self.device, "cpu, cuda")

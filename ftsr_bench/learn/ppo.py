@@ -86,7 +86,9 @@ class PPO:
         # torch.compile fuses the minibatch's forward/backward (elementwise ops around the
         # matmuls); the first minibatch pays the compilation
         self._losses = torch.compile(self.minibatch_losses) if cfg.compile_update else self.minibatch_losses
+        self._mirror = torch.compile(self.mirror_losses) if cfg.compile_update else self.mirror_losses
         self.lr = cfg.learning_rate
+        self.mirror = self._mirror_maps(vec_env) if cfg.symmetry == "augment" else None
         self.iteration = 0
         self.total_steps = 0
         self._ep_return = np.zeros(self.num_envs)
@@ -106,6 +108,22 @@ class PPO:
             g = {"policy": self._t(obs).view(self.num_envs, -1),
                  "is_student": torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)}
         return g
+
+    def _mirror_maps(self, vec_env):
+        """The env's left-right mirror per observation group and for the action, as (index,
+        sign) tensors (symmetry.py); an env without them has no symmetry terms."""
+        maps = getattr(vec_env, "mirror_maps", None)
+        if maps is None:
+            raise ValueError(f"symmetry 'augment' needs an env with mirror_maps(); "
+                             f"{type(vec_env).__name__} has none (valid: symmetry 'none')")
+        return {k: (torch.as_tensor(m.perm, dtype=torch.long, device=self.device),
+                    torch.as_tensor(m.sign, dtype=torch.float32, device=self.device))
+                for k, m in maps().items()}
+
+    def mirrored(self, key, x):
+        """x mirrored by the env's map for `key` (an observation group or "action")."""
+        perm, sign = self.mirror[key]
+        return x[..., perm] * sign
 
     def _num_costs(self, info):
         return 0
@@ -147,7 +165,11 @@ class PPO:
                "rewards": [], "costs": [], "dones": [], "next_values": []}
         for t in range(T):
             obs = self.obs
-            self.policy.update_normalizers(obs)
+            if self.mirror is None:
+                self.policy.update_normalizers(obs)
+            else:   # symmetric statistics: normalizing commutes with the mirror
+                self.policy.update_normalizers({k: torch.cat([v, self.mirrored(k, v)]) if k in self.mirror else v
+                                                for k, v in obs.items()})
             mean, std, values = self.policy(obs)
             a = mean + std * torch.randn_like(mean)
             logp = gaussian_logp(a, mean, std)
@@ -228,7 +250,12 @@ class PPO:
         prepared = self.policy.prepare(obs)
         if cfg.update_precision != "float32":
             old_mean, old_logp = self._reference_stats(prepared, actions, old_mean, old_logp)
+        # symmetry: every sample's mirror image, row for row (symmetry.py)
+        prepared_m = None if self.mirror is None else self.policy.prepare(
+            {k: self.mirrored(k, v) if k in self.mirror else v for k, v in obs.items()})
         stats = {"loss/surrogate": 0.0, "loss/value": 0.0, "loss/entropy": 0.0, "kl": 0.0}
+        if prepared_m is not None:
+            stats.update({"loss/mirror": 0.0, "loss/value_mirrored": 0.0})
         n_up = 0
         for _ in range(cfg.epochs):
             perm = torch.randperm(M, device=self.device)
@@ -248,6 +275,12 @@ class PPO:
                     for g in self.optimizer.param_groups:
                         g["lr"] = self.lr
                 loss = surrogate + cfg.value_coef * value_loss - cfg.entropy_coef * entropy
+                if prepared_m is not None:
+                    o_m = {k: v[idx] for k, v in prepared_m.items() if k != "history"}
+                    mirror_loss, value_loss_m = self._mirror(o, o_m, old_values[idx], returns[idx])
+                    loss = loss + cfg.symmetry_coef * mirror_loss + cfg.value_coef * value_loss_m
+                    stats["loss/mirror"] += mirror_loss.item()
+                    stats["loss/value_mirrored"] += value_loss_m.item()
                 aux = self.auxiliary_loss()
                 if aux is not None:
                     loss = loss + aux
@@ -266,6 +299,8 @@ class PPO:
                 stats["kl"] += kl.item()
                 n_up += 1
         stats = {k: v / n_up for k, v in stats.items()}
+        if prepared_m is not None:   # E_s regresses the teacher latent on the mirrored inputs too
+            prepared = {k: torch.cat([v, prepared_m[k]]) for k, v in prepared.items()}
         stats.update(self.update_student(prepared))
         stats["learning_rate"] = self.lr
         stats["policy_std"] = float(self.policy.std().mean().detach())
@@ -308,6 +343,25 @@ class PPO:
             mean16 = self.policy.act_mean(o).float()
         return (old_mean + (mean16 - mean32),
                 old_logp + gaussian_logp(actions, mean16, std) - gaussian_logp(actions, mean32, std))
+
+    def mirror_losses(self, o, o_m, old_values, returns):
+        """The symmetry terms of one minibatch (o: prepared inputs, o_m: their mirror images):
+          L_mirror = E |mu(mirror o) - mirror mu(o)|^2   (Mittal et al. 2024's mirror loss)
+          L_V,m    = L_V of V(mirror o), same returns and clip reference V_old(o) (the value is
+                     mirror-invariant; unclipped, the mirrored values outran the clipped ones)
+        The mirrored samples do not enter the surrogate: a mirrored action is a sample of the
+        mirror of pi_old(.|o), which is pi_old(.|mirror o) only for a symmetric policy; with the
+        warm start's asymmetric one their importance ratios ran away (surrogate 1e13, NaN by
+        iteration 101). The mirror loss carries every policy-gradient step over to the mirror
+        states instead."""
+        with self._autocast():
+            mean = self.policy.act_mean(o)
+            mean_m, _, values_m = self.policy(o_m)
+        mirror = ((mean_m.float() - self.mirrored("action", mean.float())) ** 2).sum(-1).mean()
+        values_m = values_m.float()
+        v_clip = old_values + torch.clamp(values_m - old_values, -self.cfg.clip, self.cfg.clip)
+        value_loss = torch.max((values_m - returns) ** 2, (v_clip - returns) ** 2).mean(0).sum()
+        return mirror, value_loss
 
     def _autocast(self):
         if self.cfg.update_precision == "bfloat16":
