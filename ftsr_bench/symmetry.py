@@ -51,10 +51,6 @@ class SignedPermutation:
         return len(self.perm)
 
     @staticmethod
-    def identity(n: int) -> "SignedPermutation":
-        return SignedPermutation(np.arange(n), np.ones(n))
-
-    @staticmethod
     def concat(*parts: "SignedPermutation") -> "SignedPermutation":
         perms, signs, off = [], [], 0
         for p in parts:
