@@ -121,9 +121,11 @@ class FallRecoveryTask:
         left = [i for i, j in enumerate(sp.joint_names) if j.startswith("left_") and i in self.leg_idx
                 and any(k in j for k in ("hip", "knee", "ankle", "femur", "tibia"))]
         self.left_idx = np.array(left)
-        self.right_idx = np.array([sp.joint_names.index(sp.joint_names[i].replace("left_", "right_")) for i in left])
-        self.mirror = np.array([-1.0 if ("roll" in sp.joint_names[i] or "yaw" in sp.joint_names[i]
-                                          or sp.joint_names[i] == "left_hip_joint") else 1.0 for i in left])
+        # the left-right mirror of the joints (partner, sign from the URDF axis): leg_bias's
+        # mirrored right leg and `mirror_maps`
+        self.joint_mirror = joint_mirror(sp.joint_names, self._roll_axis_joints())
+        self.right_idx = self.joint_mirror.perm[self.left_idx]
+        self.mirror = self.joint_mirror.sign[self.left_idx]
         self.is_student = np.zeros(n, dtype=bool)
         n_student = int(round(cfg.student_fraction * n))
         if n_student:
@@ -302,13 +304,19 @@ class FallRecoveryTask:
             self.commands[ids, 0] = r.uniform(-c.max_lin_cmd, c.max_lin_cmd, k)
             self.commands[ids, 2] = r.uniform(-c.max_yaw_cmd, c.max_yaw_cmd, k)
 
+    def _urdf_joints(self) -> dict:
+        """Each spec joint's `<joint>` element text in the URDF ("" when absent), read once."""
+        if not hasattr(self, "_urdf_joint_text"):
+            text = open(self.spec.urdf_path).read()
+            found = {j: re.search(rf'<joint name="{j}"[^>]*>.*?</joint>', text, re.S) for j in self.spec.joint_names}
+            self._urdf_joint_text = {j: m.group(0) if m else "" for j, m in found.items()}
+        return self._urdf_joint_text
+
     def _joint_limits(self):
         if not hasattr(self, "_limits"):
             lo, hi = np.full(self.J, -np.inf), np.full(self.J, np.inf)
-            text = open(self.spec.urdf_path).read()
             for i, j in enumerate(self.spec.joint_names):
-                m = re.search(rf'<joint name="{j}"[^>]*>.*?</joint>', text, re.S)
-                lim = m and re.search(r'lower="([^"]+)" upper="([^"]+)"', m.group(0))
+                lim = re.search(r'lower="([^"]+)" upper="([^"]+)"', self._urdf_joints()[j])
                 if lim:
                     lo[i], hi[i] = float(lim.group(1)), float(lim.group(2))
             self._limits = (lo, hi)
@@ -316,11 +324,9 @@ class FallRecoveryTask:
 
     def _roll_axis_joints(self):
         """Joints whose axis (from the URDF) is not along y: their angle changes sign in a mirror."""
-        text = open(self.spec.urdf_path).read()
         out = []
         for j in self.spec.joint_names:
-            m = re.search(rf'<joint name="{j}"[^>]*>.*?</joint>', text, re.S)
-            ax = m and re.search(r'<axis xyz="([^"]+)"', m.group(0))
+            ax = re.search(r'<axis xyz="([^"]+)"', self._urdf_joints()[j])
             axis = np.array([float(v) for v in ax.group(1).split()]) if ax else np.array([1.0, 0.0, 0.0])
             if abs(axis[1]) < 0.5:
                 out.append(j)
@@ -329,8 +335,7 @@ class FallRecoveryTask:
     def mirror_maps(self) -> dict:
         """The left-right mirror of each observation group and of the action as signed
         permutations (`symmetry.py`; slot layouts in this module's docstring)."""
-        sp = self.spec
-        joints = joint_mirror(sp.joint_names, self._roll_axis_joints())
+        sp, joints = self.spec, self.joint_mirror
         legs = list(self.leg_idx)
         leg_perm = np.array([legs.index(joints.perm[i]) for i in legs])
         leg = SignedPermutation(leg_perm, joints.sign[legs])

@@ -125,6 +125,10 @@ class PPO:
         perm, sign = self.mirror[key]
         return x[..., perm] * sign
 
+    def mirrored_groups(self, obs: dict) -> dict:
+        """Every observation group mirrored (flags such as is_student as they are)."""
+        return {k: self.mirrored(k, v) if k in self.mirror else v for k, v in obs.items()}
+
     def _num_costs(self, info):
         return 0
 
@@ -168,8 +172,8 @@ class PPO:
             if self.mirror is None:
                 self.policy.update_normalizers(obs)
             else:   # symmetric statistics: normalizing commutes with the mirror
-                self.policy.update_normalizers({k: torch.cat([v, self.mirrored(k, v)]) if k in self.mirror else v
-                                                for k, v in obs.items()})
+                obs_m = self.mirrored_groups(obs)
+                self.policy.update_normalizers({k: torch.cat([v, obs_m[k]]) for k, v in obs.items()})
             mean, std, values = self.policy(obs)
             a = mean + std * torch.randn_like(mean)
             logp = gaussian_logp(a, mean, std)
@@ -251,8 +255,7 @@ class PPO:
         if cfg.update_precision != "float32":
             old_mean, old_logp = self._reference_stats(prepared, actions, old_mean, old_logp)
         # symmetry: every sample's mirror image, row for row (symmetry.py)
-        prepared_m = None if self.mirror is None else self.policy.prepare(
-            {k: self.mirrored(k, v) if k in self.mirror else v for k, v in obs.items()})
+        prepared_m = None if self.mirror is None else self.policy.prepare(self.mirrored_groups(obs))
         stats = {"loss/surrogate": 0.0, "loss/value": 0.0, "loss/entropy": 0.0, "kl": 0.0}
         if prepared_m is not None:
             stats.update({"loss/mirror": 0.0, "loss/value_mirrored": 0.0})
