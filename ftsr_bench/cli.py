@@ -118,6 +118,11 @@ def build_parser():
     t.add_argument("--assist-motor-speed", type=_range("assist-motor-speed", 0.0, 100.0, float), default=0.0,
                    metavar="K", help="motor headroom as help: each assisted episode's no-load motor speeds "
                                      "x (1 + K s_ep), so the torque-speed droop returns as the help comes off")
+    t.add_argument("--rise-starts", type=_range("rise-starts", 0.0, 1.0, float), default=0.0, metavar="F",
+                   help="fraction of resets that start from a state recorded part-way up an earlier rise of the "
+                        "training (unassisted, no unactuated window; flat terrain only; 0 = off)")
+    t.add_argument("--rise-start-capacity", type=_range("rise-start-capacity", 1, 10_000_000), default=5000,
+                   metavar="N", help="recorded rise states kept (FIFO, default 5000)")
     t.add_argument("--assist-observed", type=_choice("assist-observed", ASSIST_OBSERVERS), default="teacher",
                    help="who sees the applied assist wrench: teacher (its privileged input, the paper) or "
                         "critic (the critic state instead; the actor cannot tell how much help it gets)")

@@ -101,6 +101,12 @@ class TaskConfig:
     # zero and the wrench is appended to the critic state s_t instead (asymmetric actor-critic:
     # the actor cannot tell how much help an episode has, the value estimate can)
     assist_observed: str = "teacher"
+    # training: fraction of resets that start part-way up one of the policy's own earlier assisted
+    # rises (a state drawn from a FIFO of `rise_start_capacity` recorded states, rise_starts.py),
+    # unassisted and without the unactuated window: reference-state initialization from the
+    # training's own rises; flat ground only (states are stored relative to the spawn point)
+    rise_starts: float = 0.0
+    rise_start_capacity: int = 5000
     # contact friction from the DR table's robot friction mu ~ U(0.1, 1.7): "average" = the
     # paper's simulator (IsaacGym/PhysX averages the two shapes' coefficients with the ground's
     # 1.0: (mu + 1) / 2 in [0.55, 1.35]); "robot" = mu itself ([0.1, 1.7]; ice at the low end)
@@ -151,6 +157,12 @@ class TaskConfig:
                 "False, or True with force.schedule 'adaptive' and force.adapt_statistic 'episode_success'")
         if not 0.0 <= self.assist_motor_speed <= 100.0:
             bad("assist_motor_speed", self.assist_motor_speed, "0..100")
+        if not 0.0 <= self.rise_starts <= 1.0:
+            bad("rise_starts", self.rise_starts, "0..1")
+        if self.rise_starts > 0 and self.terrain != "flat":
+            bad("terrain", self.terrain, "flat (rise_starts > 0 stores states relative to a flat spawn point)")
+        if not 1 <= self.rise_start_capacity <= 10_000_000:
+            bad("rise_start_capacity", self.rise_start_capacity, "1..10000000")
         if self.assist_observed not in ASSIST_OBSERVERS:
             bad("assist_observed", self.assist_observed, ", ".join(ASSIST_OBSERVERS))
         if self.friction_combine not in FRICTION_COMBINE:

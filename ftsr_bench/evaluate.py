@@ -101,7 +101,7 @@ def eval_config(task_cfg: TaskConfig, backend, terrain, num_envs, seed, pose=Non
                 friction_combine=EVAL_FRICTION_COMBINE,
                 restitution_combine=EVAL_RESTITUTION_COMBINE, dr=None) -> TaskConfig:
     """The evaluation protocol's task: fixed whatever the policy was trained with (standing
-    resets, staggered or shortened episodes, assist dropout, pose curriculum, per-pose help are all off; the
+    resets, staggered or shortened episodes, assist dropout, pose curriculum, per-pose help, rise-state starts are all off; the
     DR friction and restitution rules are the protocol's, EVAL_FRICTION_COMBINE and
     EVAL_RESTITUTION_COMBINE, by default; the DR ranges are the paper's table unless `dr` is
     given, a diagnostic such as scripts/dr_sensitivity.py)."""
@@ -110,7 +110,7 @@ def eval_config(task_cfg: TaskConfig, backend, terrain, num_envs, seed, pose=Non
         assist="none", episode_s=EVAL_EPISODE_S, pose=pose, balanced_poses=pose is None,
         standing_reset=standing, unactuated_s=0.0 if standing else TaskConfig.unactuated_s,
         idle_s=TaskConfig.idle_s, stagger_start=False, assist_dropout=0.0, assist_spread=0.0,
-        assist_motor_speed=0.0, pose_curriculum=False, assist_per_pose=False,
+        assist_motor_speed=0.0, pose_curriculum=False, assist_per_pose=False, rise_starts=0.0,
         fixed_command=None if command is None else (float(command), 0.0, 0.0),
         student_fraction=0.0 if as_teacher else 1.0, randomize=randomize, spawn_type=spawn_type,
         friction_combine=friction_combine, restitution_combine=restitution_combine,

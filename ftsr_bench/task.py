@@ -61,6 +61,7 @@ import robots
 from .config import GROUND_FRICTION, GROUND_RESTITUTION, POSES, TaskConfig
 from .force import AdaptiveScale, ForceCurriculum, assist_costs, assist_wrench, time_factor
 from .rewards import RewardInputs, RewardTable, StageSchedule
+from .rise_starts import RiseStateBank, pack, state_dim, unpack
 from .rotations import projected_gravity, quat_from_euler, quat_rotate_inverse, yaw_of
 from .symmetry import POLAR, PSEUDO, QUAT, SignedPermutation, grid_mirror, joint_mirror, link_mirror, vectors
 from .terrain import Terrain
@@ -72,6 +73,8 @@ POSE_EULER = {"front": (0.0, np.pi / 2), "back": (0.0, -np.pi / 2),
 GRID_X = np.linspace(-0.8, 0.8, 17)
 GRID_Y = np.linspace(-0.5, 0.5, 11)
 CONTACT_THRESHOLD = 1.0  # N
+RISE_RECORD_EVERY = 5    # policy steps between recorded rise states (0.1 s)
+RISE_BANK_MIN = 64       # recorded states before a reset may start from one
 _GRID = tuple(g.ravel()[None] for g in np.meshgrid(GRID_X, GRID_Y, indexing="ij"))
 
 
@@ -166,6 +169,13 @@ class FallRecoveryTask:
         self._ep_stats_pose = np.zeros((4, 2))  # per pose: finished assisted episodes, of those ending above h_succ
         self._ep_stats_off = np.zeros(2)       # the same for the unassisted (assist dropout) episodes, all poses
         self.pose_success = np.full(4, 0.5)   # smoothed success per pose (episode end above h_succ)
+        # rise-state starts (TaskConfig.rise_starts): which episodes began from a recorded rise
+        # state, whether this episode's rise is already in the bank, and their episodes' results
+        self.rise_start = np.zeros(n, dtype=bool)
+        self._rise_reached = np.zeros(n, dtype=bool)
+        self._ep_stats_rise = np.zeros(2)
+        self.rise_bank = (RiseStateBank(n, state_dim(self.J), self.max_steps // RISE_RECORD_EVERY + 1,
+                                        cfg.rise_start_capacity) if cfg.rise_starts > 0 else None)
         self.state = None
         self.reset_all()
 
@@ -286,6 +296,10 @@ class FallRecoveryTask:
         # assist spread: the episodes span the levels between s - spread and s, so the ones just
         # below the level the policy still needs are always there to learn from
         self.assist_offset[ids] = self.rng.random(k) if c.assist_spread > 0 else 0.0
+        self.rise_start[ids] = False
+        self._rise_reached[ids] = False
+        if self.rise_bank is not None:
+            self._rise_from_bank(ids)
         if c.assist_motor_speed > 0:
             # motor headroom comes off with the force: the droop of the torque-speed line is what
             # turned a policy that rose from its back in 100 % of trials without it into 5 %
@@ -303,6 +317,38 @@ class FallRecoveryTask:
         elif c.commands and self.stage == 2:
             self.commands[ids, 0] = r.uniform(-c.max_lin_cmd, c.max_lin_cmd, k)
             self.commands[ids, 2] = r.uniform(-c.max_yaw_cmd, c.max_yaw_cmd, k)
+
+    def _rise_from_bank(self, ids):
+        """Restart a `rise_starts` fraction of `ids` from recorded rise states (rise_starts.py):
+        unassisted, actuated at once, the origin pose kept for the per-pose logs only."""
+        bank = self.rise_bank
+        bank.clear(ids)
+        if bank.size < RISE_BANK_MIN:
+            return
+        use = ids[self.rng.random(len(ids)) < self.cfg.rise_starts]
+        if len(use) == 0:
+            return
+        rows, poses = bank.draw(len(use), self.rng)
+        self.backend.reset(use, **unpack(rows, self.J, self.spawn[use]))
+        self.rise_start[use] = True
+        self.pose_idx[use] = poses
+        self.assist_on[use] = False
+        self.t[use] = self.unactuated_steps
+
+    def _record_rises(self, ok_state):
+        """Append every rising episode's state each RISE_RECORD_EVERY actuated steps; an episode
+        that first reaches the success height puts its trace into the bank. Episodes that began
+        from the bank are not recorded (their rise did not start lying)."""
+        bank, sp = self.rise_bank, self.spec
+        live = ok_state & ~self.rise_start & ~self._rise_reached & (self.t > self.unactuated_steps)
+        up = np.flatnonzero(live & (self.height > sp.success_height))
+        if len(up):
+            bank.commit(up, self.pose_idx[up])
+            self._rise_reached[up] = True
+        rec = np.flatnonzero(live & (self.height <= sp.success_height)
+                             & ((self.t - self.unactuated_steps) % RISE_RECORD_EVERY == 1))
+        if len(rec):
+            bank.record(rec, pack(self.state, rec, self.spawn[rec]))
 
     def _urdf_joints(self) -> dict:
         """Each spec joint's `<joint>` element text in the URDF ("" when absent), read once."""
@@ -439,6 +485,8 @@ class FallRecoveryTask:
             self._fix_blown(blown)
         truncated = (self.t >= self.max_steps) & ~terminated | blown
         terminated &= ~blown
+        if self.rise_bank is not None:
+            self._record_rises(~blown)
         # rewards
         qacc = (s.joint_vel - self.last_qvel) / POLICY_DT
         self.last_qvel[:] = s.joint_vel
@@ -462,7 +510,7 @@ class FallRecoveryTask:
         h1, h2 = sp.stage_heights[0], sp.stage_heights[1]
         # stage statistics over actuated env-steps only: the unactuated windows (synchronized
         # at the start of training) would otherwise dilute the force gate
-        act = self.t > self.unactuated_steps
+        act = (self.t > self.unactuated_steps) & ~self.rise_start   # rise starts say nothing of the rise
         self._stats += (np.sum(act & (self.height > h1)), np.sum(act & (self.height > h2)),
                         np.linalg.norm(self.force[act], axis=-1).sum(), np.sum(act))
         helped = act & self.assist_on
@@ -483,10 +531,15 @@ class FallRecoveryTask:
             # and whether it was one of the first (staggered, cut-short) episodes
             info["final_assist_scale"] = self.episode_force_scale(done_ids)
             info["final_first_episode"] = self.in_first_episode[done_ids].copy()
+            rise = info["final_rise_start"] = self.rise_start[done_ids].copy()
             if not c.standing_reset:
-                ok = self._track_poses(done_ids, info["final_height"])
-                helped = self.assist_on[done_ids]   # episodes that had assistance
-                self._ep_stats_off += ((~helped).sum(), (~helped & ok).sum())
+                ok = info["final_height"] > sp.success_height
+                if np.any(~rise):   # the pose curriculum and the statistics are of rises from lying
+                    self._track_poses(done_ids[~rise], info["final_height"][~rise])
+                helped = self.assist_on[done_ids]   # episodes that had assistance (never a rise start)
+                off = ~helped & ~rise
+                self._ep_stats_off += (off.sum(), (off & ok).sum())
+                self._ep_stats_rise += (rise.sum(), (rise & ok).sum())
                 np.add.at(self._ep_stats_pose, self.pose_idx[done_ids[helped]],
                           np.stack([np.ones(int(helped.sum())), ok[helped]], -1))
             info["final_pose"] = self.pose_idx[done_ids].copy()
@@ -589,8 +642,14 @@ class FallRecoveryTask:
             stats["assisted_episode_success"] = float(ep_stats[1] / ep_stats[0])
         if self._ep_stats_off[0] > 0:   # the training policy's unassisted success (assist dropout)
             stats["unassisted_episode_success"] = float(self._ep_stats_off[1] / self._ep_stats_off[0])
+        if self._ep_stats_rise[0] > 0:   # episodes that began from a recorded rise state
+            stats["rise_start_episode_success"] = float(self._ep_stats_rise[1] / self._ep_stats_rise[0])
+        if self.rise_bank is not None:
+            stats["rise_bank/states"] = self.rise_bank.size
+            stats["rise_bank/rises"] = self.rise_bank.rises
         self._ep_stats_off[:] = 0.0
         self._ep_stats_pose[:] = 0.0
+        self._ep_stats_rise[:] = 0.0
         if self.pose_adaptive is not None:
             stats.update({f"force_scale/{p}": float(v) for p, v in zip(POSES, self.pose_scales)})
         stats["stage"] = self.stage
@@ -604,7 +663,7 @@ class FallRecoveryTask:
     _BUFFERS = ("t", "idle", "action", "last_action", "last_last_action", "last_qvel", "commands",
                 "force", "torque", "history", "_stats", "pose_idx", "pose_success", "assist_on",
                 "assist_offset", "_ep_stats_off", "in_first_episode", "_stats_helped",
-                "_ep_stats_pose")
+                "_ep_stats_pose", "rise_start", "_rise_reached", "_ep_stats_rise")
 
     def full_state(self) -> dict:
         """The whole simulation + task state (for exact resume), numpy arrays as torch tensors."""
@@ -616,6 +675,8 @@ class FallRecoveryTask:
         st = self.state
         return {"backend": tree(self.backend.full_state()),
                 "buffers": {k: T(getattr(self, k)) for k in self._BUFFERS},
+                **({"rise_bank": {k: T(getattr(self.rise_bank, k)) for k in RiseStateBank.BUFFERS}}
+                   if self.rise_bank is not None else {}),
                 "obs": tree(self.obs),
                 "state": {f: T(getattr(st, f)) for f in st.__dataclass_fields__ if getattr(st, f) is not None},
                 "rng": self.rng.bit_generator.state}
@@ -629,6 +690,9 @@ class FallRecoveryTask:
         for k, v in d["buffers"].items():
             if k in self._BUFFERS:   # a buffer now derived (earlier runs' "_ep_stats") is skipped
                 getattr(self, k)[...] = v.numpy()
+        if self.rise_bank is not None and "rise_bank" in d:
+            for k, v in d["rise_bank"].items():
+                getattr(self.rise_bank, k)[...] = v.numpy()
         self.obs = untree(d["obs"])
         self.state = RobotState(**untree(d["state"]))
         self._refresh_derived()

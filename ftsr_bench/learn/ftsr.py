@@ -98,11 +98,13 @@ class TaskPPO(PPO):
         self._n_steps += 1
 
     def _on_episode_end(self, info, ids):
-        self._ep_heights.extend(info["final_height"].tolist())
+        # episodes begun part-way up a recorded rise (TaskConfig.rise_starts) are not rises from lying
+        rise = info.get("final_rise_start", np.zeros(len(ids), dtype=bool))
+        self._ep_heights.extend(info["final_height"][~rise].tolist())
         if self.traces is not None:
             keep = ((info["final_height"] > self.task.spec.success_height)
                     & (info["final_assist_scale"] <= self.cfg.imitation_max_scale + 1e-9)
-                    & ~info["final_first_episode"])
+                    & ~info["final_first_episode"] & ~rise)
             poses = info.get("final_pose", np.zeros(len(ids), dtype=np.int64))
             for j in np.flatnonzero(keep):
                 self._keep_episode(int(ids[j]), int(poses[j]))
@@ -121,7 +123,7 @@ class TaskPPO(PPO):
                       "assisted_frac_above_h2": rollout["assisted_frac_above_h2"],
                       "force/scale": self.task.force_scale})
         stats.update({k: v for k, v in rollout.items()
-                      if k.startswith(("pose_success/", "force_scale/")) or k.endswith("_episode_success")})
+                      if k.startswith(("pose_success/", "force_scale/", "rise_bank/")) or k.endswith("_episode_success")})
         if "stall_drops" in rollout:
             stats["force/stall_drops"] = rollout["stall_drops"]
             if rollout["stall_dropped"]:   # s was stepped down: a fresh optimizer, as each staged phase had
