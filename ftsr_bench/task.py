@@ -47,6 +47,8 @@ Training-only options (`TaskConfig`; the evaluation protocol switches them all o
 | assist_per_pose  | one adaptive s per fallen pose, each by the band on its own episodes     |
 | assist_motor_speed | K: each assisted episode's motor no-load speeds x (1 + K s_ep)         |
 | pose_curriculum  | poses sampled with weight 1 - smoothed success + 0.2                     |
+| rise_starts      | fraction of resets from a state recorded part-way up an earlier rise,     |
+|                  | unassisted, actuated at once, outside the rise statistics (rise_starts.py)|
 | initial_stage    | stage the reward schedule starts in (continuing a staged run)            |
 """
 from __future__ import annotations
