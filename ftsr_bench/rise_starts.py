@@ -1,8 +1,9 @@
 """Rise-state starts: training episodes that begin part-way up one of the policy's own rises.
 
 Reference-state initialization (Peng et al. 2018, DeepMimic: without it the back-flip was not
-learned) with the reference taken from the training itself: while an assisted episode rises,
-its simulator state is recorded every `every` policy steps; when it first reaches the success
+learned) with the reference taken from the training itself: while an episode that started
+lying rises (assisted or not), its simulator state is recorded every `RISE_RECORD_EVERY`
+policy steps (task.py, 0.1 s); when it first reaches the success
 height, the states from the end of the unactuated window to there enter a FIFO bank. A
 fraction of the later resets (`TaskConfig.rise_starts`) then start from a state drawn
 uniformly from the bank, with no assistance and no unactuated window, so the policy meets the

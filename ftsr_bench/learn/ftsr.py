@@ -78,7 +78,6 @@ class TaskPPO(PPO):
         self._n_steps = 0
         self._height_sum = 0.0
         self._succ_sum = 0.0
-        self._ep_heights = []
 
     def _rewards(self, reward, info):
         if not self.cfg.reward_groups:
@@ -98,10 +97,9 @@ class TaskPPO(PPO):
         self._n_steps += 1
 
     def _on_episode_end(self, info, ids):
-        # episodes begun part-way up a recorded rise (TaskConfig.rise_starts) are not rises from lying
-        rise = info.get("final_rise_start", np.zeros(len(ids), dtype=bool))
-        self._ep_heights.extend(info["final_height"][~rise].tolist())
         if self.traces is not None:
+            # episodes begun part-way up a recorded rise (TaskConfig.rise_starts) are not rises from lying
+            rise = info.get("final_rise_start", np.zeros(len(ids), dtype=bool))
             keep = ((info["final_height"] > self.task.spec.success_height)
                     & (info["final_assist_scale"] <= self.cfg.imitation_max_scale + 1e-9)
                     & ~info["final_first_episode"] & ~rise)
