@@ -61,6 +61,7 @@ def build_parser():
     from robots import ROBOTS
 
     from .config import ASSIST_OBSERVERS, FRICTION_COMBINE, POSES, RESTITUTION_COMBINE
+    from .rise_starts import RISE_START_DRAWS
     from .evaluate import EVAL_FRICTION_COMBINE, EVAL_RESTITUTION_COMBINE
     from .force import ADAPT_STATISTICS, FORCE_SCHEDULES, WITHDRAW_MODES
     from .learn.config import IMITATION_POSE_DRAWS, NETWORK_PRESETS, SYMMETRIES, UPDATE_PRECISIONS
@@ -123,6 +124,9 @@ def build_parser():
                         "training (unassisted, no unactuated window; flat terrain only; 0 = off)")
     t.add_argument("--rise-start-capacity", type=_range("rise-start-capacity", 1, 10_000_000), default=5000,
                    metavar="N", help="recorded rise states kept (FIFO, default 5000)")
+    t.add_argument("--rise-start-draw", type=_choice("rise-start-draw", RISE_START_DRAWS), default="uniform",
+                   help="how a rise start's state is drawn: uniform over the bank, or frontier (a reverse "
+                        "curriculum: start heights the policy gets up from about half the time drawn most)")
     t.add_argument("--assist-observed", type=_choice("assist-observed", ASSIST_OBSERVERS), default="teacher",
                    help="who sees the applied assist wrench: teacher (its privileged input, the paper) or "
                         "critic (the critic state instead; the actor cannot tell how much help it gets)")

@@ -7,6 +7,7 @@ from backends import BACKENDS
 from robots import ROBOTS
 
 from .force import ForceCurriculumConfig, ForceGuidanceConfig
+from .rise_starts import RISE_START_DRAWS
 from .terrain import TERRAIN_NAMES, terrain_types
 
 POSES = ("front", "back", "left", "right")
@@ -107,6 +108,10 @@ class TaskConfig:
     # training's own rises; flat ground only (states are stored relative to the spawn point)
     rise_starts: float = 0.0
     rise_start_capacity: int = 5000
+    # how a rise start's state is drawn: "uniform" over the bank, or "frontier" (a reverse
+    # curriculum: start heights the policy gets up from about half the time drawn most;
+    # rise_starts.py)
+    rise_start_draw: str = "uniform"
     # contact friction from the DR table's robot friction mu ~ U(0.1, 1.7): "average" = the
     # paper's simulator (IsaacGym/PhysX averages the two shapes' coefficients with the ground's
     # 1.0: (mu + 1) / 2 in [0.55, 1.35]); "robot" = mu itself ([0.1, 1.7]; ice at the low end)
@@ -161,6 +166,8 @@ class TaskConfig:
             bad("rise_starts", self.rise_starts, "0..1")
         if self.rise_starts > 0 and self.terrain != "flat":
             bad("terrain", self.terrain, "flat (rise_starts > 0 stores states relative to a flat spawn point)")
+        if self.rise_start_draw not in RISE_START_DRAWS:
+            bad("rise_start_draw", self.rise_start_draw, ", ".join(RISE_START_DRAWS))
         if not 1 <= self.rise_start_capacity <= 10_000_000:
             bad("rise_start_capacity", self.rise_start_capacity, "1..10000000")
         if self.assist_observed not in ASSIST_OBSERVERS:

@@ -5,9 +5,23 @@ learned) with the reference taken from the training itself: while an episode tha
 lying rises (assisted or not), its simulator state is recorded every `RISE_RECORD_EVERY`
 policy steps (task.py, 0.1 s); when it first reaches the success
 height, the states from the end of the unactuated window to there enter a FIFO bank. A
-fraction of the later resets (`TaskConfig.rise_starts`) then start from a state drawn
-uniformly from the bank, with no assistance and no unactuated window, so the policy meets the
-upper part of the rise without the lift it learned it under, at every height of the rise.
+fraction of the later resets (`TaskConfig.rise_starts`) then start from a state drawn from
+the bank, with no assistance and no unactuated window, so the policy meets the upper part of
+the rise without the lift it learned it under, at every height of the rise.
+
+How a state is drawn (`TaskConfig.rise_start_draw`):
+
+- "uniform": every bank state alike.
+- "frontier": a reverse curriculum (Florensa et al. 2017, reverse curriculum generation). The
+  bank's states fall into `HEIGHT_BINS` bins of start height between 0 and the success height.
+  Each bin keeps a decayed count of its rise-start episodes and their successes
+  (`record_outcome`, decayed by `OUTCOME_DECAY` per new episode). A bin is drawn with weight
+  max(4 p (1 - p), FRONTIER_FLOOR), p = (successes + 0.5) / (episodes + 1), and a state
+  uniformly within it. Most draws go to the heights the policy gets up from about half the
+  time; heights it always or never gets up from keep a small share. As the policy masters a
+  height, the frontier moves down the rise toward lying.
+
+Both draws keep the per-bin outcomes, so the logs show success by start height either way.
 
 One state row (STATE_DIM = 13 + 2 J):
 
@@ -27,6 +41,11 @@ moves to another env's tile; the bank is for flat ground (`TaskConfig` refuses o
 from __future__ import annotations
 
 import numpy as np
+
+HEIGHT_BINS = 6          # start-height bins between 0 and the success height
+OUTCOME_DECAY = 0.98     # per rise-start episode of the bin: a memory of ~50 episodes
+FRONTIER_FLOOR = 0.05    # the weight a bin the policy always (or never) gets up from keeps
+RISE_START_DRAWS = ("uniform", "frontier")
 
 
 def state_dim(num_joints: int) -> int:
@@ -52,12 +71,20 @@ class RiseStateBank:
 
     `record(ids, rows)` appends one state to each env's trace; `commit(ids)` moves those
     envs' traces into the bank (oldest states overwritten first); `clear(ids)` drops traces
-    (episode over). `draw(k, rng)` returns k states and their origin poses, uniform over the
-    bank. All buffers are fixed-shape arrays (`BUFFERS`), so the task's exact resume keeps them."""
+    (episode over). `draw(k, rng)` returns k states, their origin poses and their height bins
+    (see the module docstring for the two draws); `record_outcome(bins, ok)` counts how
+    rise-start episodes from those bins ended. All buffers are fixed-shape arrays (`BUFFERS`),
+    so the task's exact resume keeps them."""
 
-    BUFFERS = ("trace", "trace_len", "bank", "bank_pose", "counters")
+    BUFFERS = ("trace", "trace_len", "bank", "bank_pose", "counters", "bin_outcomes")
 
-    def __init__(self, num_envs: int, dim: int, trace_len: int, capacity: int):
+    def __init__(self, num_envs: int, dim: int, trace_len: int, capacity: int, top_height: float = 0.65,
+                 draw: str = "uniform"):
+        if draw not in RISE_START_DRAWS:
+            raise ValueError(f"rise-start draw {draw!r} is not valid; valid choices: {', '.join(RISE_START_DRAWS)}")
+        self.draw_mode = draw
+        self.bin_edges = np.linspace(0.0, top_height, HEIGHT_BINS + 1)
+        self.bin_outcomes = np.zeros((HEIGHT_BINS, 2))   # decayed (episodes, successes) per bin
         self.trace = np.zeros((num_envs, trace_len, dim))
         self.trace_len = np.zeros(num_envs, dtype=np.int64)
         self.bank = np.zeros((capacity, dim))
@@ -96,6 +123,33 @@ class RiseStateBank:
     def clear(self, ids):
         self.trace_len[np.asarray(ids, dtype=np.int64)] = 0
 
-    def draw(self, k: int, rng) -> tuple[np.ndarray, np.ndarray]:
-        j = rng.integers(0, self.size, size=k)
-        return self.bank[j].copy(), self.bank_pose[j].copy()
+    def bins_of(self, rows) -> np.ndarray:
+        """Height bin of each state row (slot 2: base height above the spawn point)."""
+        return np.clip(np.searchsorted(self.bin_edges, rows[:, 2], side="right") - 1, 0, HEIGHT_BINS - 1)
+
+    def bin_success(self) -> np.ndarray:
+        """p per bin: (successes + 0.5) / (episodes + 1), 0.5 for a bin never drawn."""
+        return (self.bin_outcomes[:, 1] + 0.5) / (self.bin_outcomes[:, 0] + 1.0)
+
+    def draw(self, k: int, rng) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        n = self.size
+        if self.draw_mode == "uniform":
+            j = rng.integers(0, n, size=k)
+        else:
+            bins = self.bins_of(self.bank[:n])
+            count = np.bincount(bins, minlength=HEIGHT_BINS)
+            p = self.bin_success()
+            w = np.where(count > 0, np.maximum(4.0 * p * (1.0 - p), FRONTIER_FLOOR), 0.0)
+            per_row = (w / np.maximum(count, 1))[bins]
+            j = rng.choice(n, size=k, p=per_row / per_row.sum())
+        rows = self.bank[j].copy()
+        return rows, self.bank_pose[j].copy(), self.bins_of(rows)
+
+    def record_outcome(self, bins, ok):
+        """One batch of ended rise starts: each bin's counts x OUTCOME_DECAY ** (its episodes in
+        the batch), then + (episodes, successes)."""
+        bins = np.asarray(bins, dtype=np.int64)
+        n = np.bincount(bins, minlength=HEIGHT_BINS)
+        won = np.bincount(bins, weights=np.asarray(ok, dtype=np.float64), minlength=HEIGHT_BINS)
+        self.bin_outcomes *= (OUTCOME_DECAY ** n)[:, None]
+        self.bin_outcomes += np.stack([n, won], -1)

@@ -49,6 +49,8 @@ Training-only options (`TaskConfig`; the evaluation protocol switches them all o
 | pose_curriculum  | poses sampled with weight 1 - smoothed success + 0.2                     |
 | rise_starts      | fraction of resets from a state recorded part-way up an earlier rise,     |
 |                  | unassisted, actuated at once, outside the rise statistics (rise_starts.py)|
+| rise_start_draw  | "uniform" over the bank, or "frontier": start heights got up from about   |
+|                  | half the time drawn most (a reverse curriculum, rise_starts.py)          |
 | initial_stage    | stage the reward schedule starts in (continuing a staged run)            |
 """
 from __future__ import annotations
@@ -177,7 +179,9 @@ class FallRecoveryTask:
         self._rise_reached = np.zeros(n, dtype=bool)
         self._ep_stats_rise = np.zeros(2)
         self.rise_bank = (RiseStateBank(n, state_dim(self.J), self.max_steps // RISE_RECORD_EVERY + 1,
-                                        cfg.rise_start_capacity) if cfg.rise_starts > 0 else None)
+                                        cfg.rise_start_capacity, self.spec.success_height, cfg.rise_start_draw)
+                          if cfg.rise_starts > 0 else None)
+        self.rise_bin = np.zeros(n, dtype=np.int64)   # a rise start's start-height bin
         self.state = None
         self.reset_all()
 
@@ -330,7 +334,7 @@ class FallRecoveryTask:
         use = ids[self.rng.random(len(ids)) < self.cfg.rise_starts]
         if len(use) == 0:
             return
-        rows, poses = bank.draw(len(use), self.rng)
+        rows, poses, self.rise_bin[use] = bank.draw(len(use), self.rng)
         self.backend.reset(use, **unpack(rows, self.J, self.spawn[use]))
         self.rise_start[use] = True
         self.pose_idx[use] = poses
@@ -542,6 +546,8 @@ class FallRecoveryTask:
                 off = ~helped & ~rise
                 self._ep_stats_off += (off.sum(), (off & ok).sum())
                 self._ep_stats_rise += (rise.sum(), (rise & ok).sum())
+                if np.any(rise):
+                    self.rise_bank.record_outcome(self.rise_bin[done_ids[rise]], ok[rise])
                 np.add.at(self._ep_stats_pose, self.pose_idx[done_ids[helped]],
                           np.stack([np.ones(int(helped.sum())), ok[helped]], -1))
             info["final_pose"] = self.pose_idx[done_ids].copy()
@@ -649,6 +655,10 @@ class FallRecoveryTask:
         if self.rise_bank is not None:
             stats["rise_bank/states"] = self.rise_bank.size
             stats["rise_bank/rises"] = self.rise_bank.rises
+            # decayed success of rise starts by start height (the frontier draw's p per bin)
+            edges = self.rise_bank.bin_edges
+            stats.update({f"rise_start_success/h{edges[b]:.2f}": float(p)
+                          for b, p in enumerate(self.rise_bank.bin_success())})
         self._ep_stats_off[:] = 0.0
         self._ep_stats_pose[:] = 0.0
         self._ep_stats_rise[:] = 0.0
@@ -665,7 +675,7 @@ class FallRecoveryTask:
     _BUFFERS = ("t", "idle", "action", "last_action", "last_last_action", "last_qvel", "commands",
                 "force", "torque", "history", "_stats", "pose_idx", "pose_success", "assist_on",
                 "assist_offset", "_ep_stats_off", "in_first_episode", "_stats_helped",
-                "_ep_stats_pose", "rise_start", "_rise_reached", "_ep_stats_rise")
+                "_ep_stats_pose", "rise_start", "_rise_reached", "_ep_stats_rise", "rise_bin")
 
     def full_state(self) -> dict:
         """The whole simulation + task state (for exact resume), numpy arrays as torch tensors."""

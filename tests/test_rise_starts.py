@@ -40,9 +40,9 @@ def test_a_packed_state_restarts_as_recorded_on_another_tile(backend):
 
 
 def test_bank_is_a_fifo_of_whole_traces():
-    bank = RiseStateBank(num_envs=3, dim=2, trace_len=4, capacity=5)
+    bank = RiseStateBank(num_envs=3, dim=3, trace_len=4, capacity=5)
     for t in range(6):   # env 0 records 6 states into a trace of 4: its first 4 are kept
-        bank.record(np.array([0, 1]), np.array([[t, 0.0], [10 + t, 1.0]]))
+        bank.record(np.array([0, 1]), np.array([[t, 0.0, 0.1], [10 + t, 1.0, 0.1]]))
     assert bank.trace_len.tolist() == [4, 4, 0]
     bank.commit(np.array([0]), np.array([2]))
     assert bank.size == 4 and bank.rises == 1 and bank.trace_len[0] == 0
@@ -50,9 +50,44 @@ def test_bank_is_a_fifo_of_whole_traces():
     bank.commit(np.array([1, 2]), np.array([1, 3]))   # env 2 has no trace: nothing, no rise
     assert bank.size == 5 and bank.rises == 2
     assert bank.bank[:, 0].tolist() == [11, 12, 13, 3, 10]   # the oldest overwritten first
-    rows, poses = bank.draw(200, np.random.default_rng(0))
+    rows, poses, bins = bank.draw(200, np.random.default_rng(0))
     assert set(rows[:, 0].tolist()) == {11, 12, 13, 3, 10}
     assert all((p == 2) == (r == 3) for p, r in zip(poses, rows[:, 0]))
+    assert (bins == 0).all()   # 0.1 m is in the lowest of the bins from 0 to 0.65 m
+
+
+def test_frontier_draw_goes_to_the_heights_the_policy_half_masters():
+    bank = RiseStateBank(num_envs=1, dim=3, trace_len=400, capacity=400, top_height=0.6, draw="frontier")
+    # 100 states in each of bins 0, 2, 4 (0.05, 0.25, 0.45 m: bins of 0.1 m), none in the others
+    heights = np.repeat([0.05, 0.25, 0.45], 100)
+    for i, h in enumerate(heights):   # one state per call, as the task records them
+        bank.record(np.array([0]), np.array([[i, 0.0, h]]))
+    bank.commit(np.array([0]), np.array([1]))
+    rng = np.random.default_rng(1)
+    _, _, bins = bank.draw(6000, rng)
+    # nothing known yet: every filled bin has p = 0.5, so the bins are drawn alike
+    assert set(bins.tolist()) == {0, 2, 4}
+    assert np.allclose(np.bincount(bins, minlength=6)[[0, 2, 4]] / 6000, 1 / 3, atol=0.03)
+    # bin 0 never gets up, bin 2 half the time, bin 4 always (200 episodes each)
+    bank.record_outcome(np.repeat([0, 2, 4], 200), np.concatenate([np.zeros(200), np.arange(200) % 2, np.ones(200)]))
+    p = bank.bin_success()
+    assert bank.bin_outcomes[[0, 2, 4]].tolist() == [[200, 0], [200, 100], [200, 200]]
+    assert np.isclose(p[0], 0.5 / 201) and np.isclose(p[2], 0.5) and np.isclose(p[4], 200.5 / 201)
+    assert p[1] == 0.5   # never drawn
+    _, _, bins = bank.draw(6000, rng)
+    share = np.bincount(bins, minlength=6) / 6000
+    w0, w4 = max(4 * p[0] * (1 - p[0]), 0.05), max(4 * p[4] * (1 - p[4]), 0.05)
+    w2 = 4 * p[2] * (1 - p[2])
+    expect = np.array([w0, w2, w4]) / (w0 + w2 + w4)   # ~0.05 / 0.9 / 0.05
+    assert np.allclose(share[[0, 2, 4]], expect, atol=0.02) and share[[1, 3, 5]].sum() == 0
+    assert share[2] > 0.85
+    # a later batch: the old counts decay by 0.98 per new episode of the bin
+    bank.record_outcome(np.zeros(50, dtype=np.int64), np.ones(50))
+    assert np.allclose(bank.bin_outcomes[0], [200 * 0.98 ** 50 + 50, 50])
+    assert bank.bin_outcomes[2].tolist() == [200, 100]
+    # an unknown draw is refused, naming the choices
+    with pytest.raises(ValueError, match="'middle'.*uniform, frontier"):
+        RiseStateBank(1, 3, 4, 4, draw="middle")
 
 
 def test_rises_fill_the_bank_and_rise_starts_are_unassisted_and_kept_apart():
@@ -119,6 +154,10 @@ def test_rise_start_episodes_stay_out_of_the_pose_and_unassisted_statistics():
     assert stats["rise_start_episode_success"] == ok / ended
     # none of it reached the pose curriculum or the unassisted (dropout) success
     np.testing.assert_array_equal(task.pose_success, before)
+    # every rise start began above the bins' top (standing): its outcome went to the top bin
+    out = task.rise_bank.bin_outcomes
+    assert (out[:-1] == 0).all() and ended <= out[-1, 0] + 8 and out[-1, 0] > 0
+    assert stats[f"rise_start_success/h{task.rise_bank.bin_edges[-2]:.2f}"] == task.rise_bank.bin_success()[-1]
     assert "unassisted_episode_success" not in stats and "assisted_episode_success" not in stats
 
 
