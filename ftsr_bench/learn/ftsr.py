@@ -121,7 +121,7 @@ class TaskPPO(PPO):
                       "assisted_frac_above_h2": rollout["assisted_frac_above_h2"],
                       "force/scale": self.task.force_scale})
         stats.update({k: v for k, v in rollout.items()
-                      if k.startswith(("pose_success/", "force_scale/", "rise_bank/")) or k.endswith("_episode_success")})
+                      if k.startswith(("pose_success/", "force_scale/", "rise_bank/", "rise_start_success/")) or k.endswith("_episode_success")})
         if "stall_drops" in rollout:
             stats["force/stall_drops"] = rollout["stall_drops"]
             if rollout["stall_dropped"]:   # s was stepped down: a fresh optimizer, as each staged phase had
