@@ -127,6 +127,8 @@ def build_parser():
     t.add_argument("--rise-start-draw", type=_choice("rise-start-draw", RISE_START_DRAWS), default="uniform",
                    help="how a rise start's state is drawn: uniform over the bank, or frontier (a reverse "
                         "curriculum: start heights the policy gets up from about half the time drawn most)")
+    t.add_argument("--rise-start-mirror", action="store_true",
+                   help="each recorded rise also enters the bank as its mirror image (left <-> right)")
     t.add_argument("--assist-observed", type=_choice("assist-observed", ASSIST_OBSERVERS), default="teacher",
                    help="who sees the applied assist wrench: teacher (its privileged input, the paper) or "
                         "critic (the critic state instead; the actor cannot tell how much help it gets)")

@@ -11,6 +11,7 @@ from .rise_starts import RISE_START_DRAWS
 from .terrain import TERRAIN_NAMES, terrain_types
 
 POSES = ("front", "back", "left", "right")
+MIRROR_POSES = ("front", "back", "right", "left")   # each pose's mirror image (y -> -y)
 CONTACT_COMBINE = ("average", "robot")   # how a DR sample of the robot's reaches the contact
 FRICTION_COMBINE = RESTITUTION_COMBINE = CONTACT_COMBINE
 GROUND_FRICTION = 1.0   # legged_gym's terrain static friction (the paper's IsaacGym setup)
@@ -112,6 +113,8 @@ class TaskConfig:
     # curriculum: start heights the policy gets up from about half the time drawn most;
     # rise_starts.py)
     rise_start_draw: str = "uniform"
+    # each committed rise also enters the bank as its mirror image (y -> -y, pose left <-> right)
+    rise_start_mirror: bool = False
     # contact friction from the DR table's robot friction mu ~ U(0.1, 1.7): "average" = the
     # paper's simulator (IsaacGym/PhysX averages the two shapes' coefficients with the ground's
     # 1.0: (mu + 1) / 2 in [0.55, 1.35]); "robot" = mu itself ([0.1, 1.7]; ice at the low end)

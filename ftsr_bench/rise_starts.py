@@ -23,6 +23,10 @@ How a state is drawn (`TaskConfig.rise_start_draw`):
 
 Both draws keep the per-bin outcomes, so the logs show success by start height either way.
 
+With `TaskConfig.rise_start_mirror` each committed rise also enters as its mirror image
+(`state_mirror`): a rise from the right side is a rise from the left, so a pose the policy
+seldom gets up from still has states along its mirror pose's successful rises.
+
 One state row (STATE_DIM = 13 + 2 J):
 
 | slots          | what                                   | units, frame                 |
@@ -56,6 +60,15 @@ def pack(state, ids, spawn) -> np.ndarray:
     """Rows of `ids` of a RobotState (see the table) as (len(ids), STATE_DIM)."""
     return np.concatenate([state.base_pos[ids] - spawn, state.base_quat[ids], state.joint_pos[ids],
                            state.base_lin_vel[ids], state.base_ang_vel[ids], state.joint_vel[ids]], -1)
+
+
+def state_mirror(joints):
+    """The left-right mirror (y -> -y, symmetry.py) of a packed row, given the joints' signed
+    permutation: position and linear velocity polar, the quaternion (w, -x, y, -z), the body
+    angular velocity pseudo, joints to their partners."""
+    from .symmetry import POLAR, PSEUDO, QUAT, SignedPermutation
+    sg = SignedPermutation.signs
+    return SignedPermutation.concat(sg(POLAR), sg(QUAT), joints, sg(POLAR), sg(PSEUDO), joints)
 
 
 def unpack(rows: np.ndarray, num_joints: int, spawn) -> dict:
@@ -106,19 +119,27 @@ class RiseStateBank:
         self.trace[ids, self.trace_len[ids]] = rows
         self.trace_len[ids] += 1
 
-    def commit(self, ids, poses):
-        cap = len(self.bank)
+    def commit(self, ids, poses, mirror=None):
+        """Move the traces of `ids` (rises from `poses`) into the bank. `mirror` = (row map,
+        pose map): each trace's mirror image enters too, from the mirrored pose (a rise from
+        the right side is one from the left, `state_mirror`)."""
         for i, p in zip(np.asarray(ids, dtype=np.int64), np.asarray(poses, dtype=np.int64)):
             n = int(self.trace_len[i])
             if n == 0:
                 continue
-            slots = (self.counters[1] + np.arange(n)) % cap
-            self.bank[slots] = self.trace[i, :n]
-            self.bank_pose[slots] = p
-            self.counters[1] = (self.counters[1] + n) % cap
-            self.counters[0] = min(cap, self.counters[0] + n)
+            self._append(self.trace[i, :n], p)
+            if mirror is not None:
+                self._append(mirror[0](self.trace[i, :n]), mirror[1][p])
             self.counters[2] += 1
         self.clear(ids)
+
+    def _append(self, rows, pose):
+        cap, n = len(self.bank), len(rows)
+        slots = (self.counters[1] + np.arange(n)) % cap
+        self.bank[slots] = rows
+        self.bank_pose[slots] = pose
+        self.counters[1] = (self.counters[1] + n) % cap
+        self.counters[0] = min(cap, self.counters[0] + n)
 
     def clear(self, ids):
         self.trace_len[np.asarray(ids, dtype=np.int64)] = 0

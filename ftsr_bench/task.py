@@ -49,6 +49,7 @@ Training-only options (`TaskConfig`; the evaluation protocol switches them all o
 | pose_curriculum  | poses sampled with weight 1 - smoothed success + 0.2                     |
 | rise_starts      | fraction of resets from a state recorded part-way up an earlier rise,     |
 |                  | unassisted, actuated at once, outside the rise statistics (rise_starts.py)|
+| rise_start_mirror| each committed rise also enters the bank as its mirror image (y -> -y)   |
 | rise_start_draw  | "uniform" over the bank, or "frontier": start heights got up from about   |
 |                  | half the time drawn most (a reverse curriculum, rise_starts.py)          |
 | initial_stage    | stage the reward schedule starts in (continuing a staged run)            |
@@ -62,10 +63,10 @@ import numpy as np
 import backends
 import robots
 
-from .config import GROUND_FRICTION, GROUND_RESTITUTION, POSES, TaskConfig
+from .config import GROUND_FRICTION, GROUND_RESTITUTION, MIRROR_POSES, POSES, TaskConfig
 from .force import AdaptiveScale, ForceCurriculum, assist_costs, assist_wrench, time_factor
 from .rewards import RewardInputs, RewardTable, StageSchedule
-from .rise_starts import RiseStateBank, pack, state_dim, unpack
+from .rise_starts import RiseStateBank, pack, state_dim, state_mirror, unpack
 from .rotations import projected_gravity, quat_from_euler, quat_rotate_inverse, yaw_of
 from .symmetry import POLAR, PSEUDO, QUAT, SignedPermutation, grid_mirror, joint_mirror, link_mirror, vectors
 from .terrain import Terrain
@@ -182,6 +183,9 @@ class FallRecoveryTask:
                                         cfg.rise_start_capacity, self.spec.success_height, cfg.rise_start_draw)
                           if cfg.rise_starts > 0 else None)
         self.rise_bin = np.zeros(n, dtype=np.int64)   # a rise start's start-height bin
+        # TaskConfig.rise_start_mirror: (row map, pose map) of each rise's mirror image
+        self._rise_mirror = ((state_mirror(self.joint_mirror), np.array([POSES.index(p) for p in MIRROR_POSES]))
+                             if cfg.rise_start_mirror else None)
         self.state = None
         self.reset_all()
 
@@ -349,7 +353,7 @@ class FallRecoveryTask:
         live = ok_state & ~self.rise_start & ~self._rise_reached & (self.t > self.unactuated_steps)
         up = np.flatnonzero(live & (self.height > sp.success_height))
         if len(up):
-            bank.commit(up, self.pose_idx[up])
+            bank.commit(up, self.pose_idx[up], self._rise_mirror)
             self._rise_reached[up] = True
         rec = np.flatnonzero(live & (self.height <= sp.success_height)
                              & ((self.t - self.unactuated_steps) % RISE_RECORD_EVERY == 1))

@@ -104,6 +104,7 @@ def test_train_flags_map_onto_train_options():
     assert task.assist_spread == 0.9 and task.force.withdraw == "height" and task.assist_motor_speed == 3.0
     flat, _ = configs_for(baselines.get("ftsr"), "wheeled_biped", "mujoco", "flat", 8, 10, 0, train_options(
         parser.parse_args(["train", "--rise-starts", "0.25", "--rise-start-capacity", "800",
-                           "--rise-start-draw", "frontier"])))
+                           "--rise-start-draw", "frontier", "--rise-start-mirror"])))
     assert (flat.rise_starts, flat.rise_start_capacity, flat.rise_start_draw) == (0.25, 800, "frontier")
+    assert flat.rise_start_mirror
     assert (task.force.adapt_stall, task.force.adapt_stall_factor, task.force.adapt_stall_ceiling) == (150, 0.4, False)

@@ -9,7 +9,7 @@ import pytest
 
 from ftsr_bench.config import TaskConfig
 from ftsr_bench.evaluate import eval_config
-from ftsr_bench.rise_starts import RiseStateBank, pack, state_dim, unpack
+from ftsr_bench.rise_starts import RiseStateBank, pack, state_dim, state_mirror, unpack
 from ftsr_bench.task import RISE_BANK_MIN, FallRecoveryTask
 
 FIELDS = ("base_lin_vel", "base_ang_vel", "joint_pos", "joint_vel", "base_quat")
@@ -37,6 +37,32 @@ def test_a_packed_state_restarts_as_recorded_on_another_tile(backend):
     e = task.backend.state()
     np.testing.assert_allclose(e.joint_pos[1], e.joint_pos[0], atol=2e-3)
     np.testing.assert_allclose(e.base_pos[1] - task.spawn[1], e.base_pos[0] - task.spawn[0], atol=2e-3)
+
+
+def test_a_mirrored_state_moves_as_the_mirror_image():
+    # the bank's mirrored rises (rise_start_mirror) are rises of the simulator: a mirrored state
+    # driven by mirrored targets stays the mirror image of the original
+    task = FallRecoveryTask(TaskConfig(num_envs=2, randomize=False, seed=4, pose="right"))
+    rng = np.random.default_rng(2)
+    for _ in range(40):
+        task.step(rng.uniform(-1, 1, size=(2, task.J)))
+    m = state_mirror(task.joint_mirror)
+    row = pack(task.backend.state(), np.array([0]), task.spawn[[0]])
+    assert np.abs(row[0, 1]) > 1e-3 and np.abs(row[0, 4]) + np.abs(row[0, 6]) > 1e-2   # not symmetric already
+    task.backend.reset(np.array([1]), **unpack(m(row), task.J, task.spawn[[1]]))
+    for _ in range(10):
+        q = task.q0 + task.scale * rng.uniform(-1, 1, size=task.J)
+        task.backend.step(np.stack([q, task.joint_mirror(q)]), np.zeros((2, 2)), None, substeps=4)
+    e = task.backend.state()
+    rows = pack(e, np.array([0, 1]), task.spawn)
+    np.testing.assert_allclose(rows[1], m(rows[[0]])[0], atol=1e-5)   # measured: 4e-8
+    assert np.abs(rows[1] - rows[0]).max() > 0.5
+    # and the bank takes both: the rise from the right pose and its mirror from the left
+    bank = RiseStateBank(1, state_dim(task.J), 4, 10)
+    bank.record(np.array([0]), row)
+    bank.commit(np.array([0]), np.array([3]), (m, np.array([0, 1, 3, 2])))
+    assert bank.size == 2 and bank.rises == 1 and bank.bank_pose[:2].tolist() == [3, 2]
+    np.testing.assert_array_equal(bank.bank[1], m(row)[0])
 
 
 def test_bank_is_a_fifo_of_whole_traces():
