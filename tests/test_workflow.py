@@ -212,6 +212,22 @@ def test_training_time_is_summed_across_a_resume(tmp_path):
     assert [float(r["time/train_total_s"]) for r in rows] == [1.5, 3.0, 4.5, 6.5]
 
 
+def test_rise_start_statistics_reach_progress_csv(tmp_path):
+    """The rise bank's statistics pass the learner's filter into progress.csv: the bank's size,
+    rises, and the decayed rise-start success of each start-height bin (0.5 before any)."""
+    import csv
+    import baselines
+    from ftsr_bench.rise_starts import HEIGHT_BINS
+    from ftsr_bench.train import configs_for, train
+    m = baselines.get("ftsr")
+    task_cfg, ppo_cfg = configs_for(m, "wheeled_biped", "mujoco", "flat", 8, 3, 0, rise_starts=0.3)
+    train(m, task_cfg, ppo_cfg, 1, tmp_path, progress=False, log=lambda *a: None)
+    row = list(csv.DictReader(open(tmp_path / "progress.csv")))[-1]
+    bins = [k for k in row if k.startswith("rise_start_success/h")]
+    assert len(bins) == HEIGHT_BINS and all(float(row[k]) == 0.5 for k in bins)
+    assert "rise_bank/states" in row and "rise_bank/rises" in row
+
+
 def test_periodic_eval_is_the_protocol_on_the_current_policy(tmp_path):
     """--eval-every: eval.csv gets one row per evaluation, and its success is what `ftsr-bench
     eval` reports for the checkpoint of that iteration (same protocol, seed and episodes); a
