@@ -61,10 +61,10 @@ def build_parser():
     from robots import ROBOTS
 
     from .config import ASSIST_OBSERVERS, FRICTION_COMBINE, POSES, RESTITUTION_COMBINE
-    from .rise_starts import RISE_START_DRAWS
     from .evaluate import EVAL_FRICTION_COMBINE, EVAL_RESTITUTION_COMBINE
     from .force import ADAPT_STATISTICS, FORCE_SCHEDULES, WITHDRAW_MODES
     from .learn.config import IMITATION_POSE_DRAWS, NETWORK_PRESETS, SYMMETRIES, UPDATE_PRECISIONS
+    from .rise_starts import RISE_START_DRAWS
     from .terrain import TERRAIN_NAMES
     import baselines
 
