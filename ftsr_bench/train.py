@@ -16,7 +16,7 @@ from .atomic import write_csv, write_json
 from .config import POSES, TaskConfig
 from .envs import FallRecoveryVectorEnv
 from .force import ForceGuidanceConfig
-from .learn.config import PPOConfig
+from .learn.config import BF16_CPU_FLAGS, PPOConfig, cpu_bf16_matmul
 
 
 def build(method, task_cfg: TaskConfig, ppo_cfg: PPOConfig, seed: int):
@@ -256,6 +256,9 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
     if resume and last.exists():
         d, task_cfg, ppo_cfg = checkpoint.load(last)
     env, learner = build(method, task_cfg, ppo_cfg, seed)
+    if ppo_cfg.update_precision == "bfloat16" and cpu_bf16_matmul() is False:
+        log("warning: update_precision bfloat16 on a CPU without " + " / ".join(BF16_CPU_FLAGS)
+            + ": the update runs ~4x slower than float32 here (README, \"Learner timing\")")
     if resume and last.exists():
         learner.load_state_dict(d["state"])
         if "env_state" in d.get("extra", {}) and hasattr(env.task, "load_full_state"):

@@ -8,7 +8,7 @@ import torch
 
 import baselines
 from ftsr_bench import checkpoint
-from ftsr_bench.learn.config import PPOConfig
+from ftsr_bench.learn.config import PPOConfig, cpu_bf16_matmul
 from ftsr_bench.learn.ppo import gae, standardize
 
 
@@ -224,6 +224,16 @@ def test_bfloat16_update_matches_float32():
     assert steps["bfloat16"][1] == pytest.approx(steps["float32"][1], rel=0.05)
     with pytest.raises(ValueError, match="update_precision"):
         PPOConfig(update_precision="float16")
+
+
+def test_cpu_bf16_matmul_reads_the_cpu_flags():
+    """The bf16 warning's check: native bf16 needs AVX512-BF16 or AMX-BF16 among the flags;
+    AVX-512 alone (the 2026-12-17 machine, 4x slower in bf16) is not enough."""
+    skylake = "processor\t: 0\nflags\t\t: fpu sse avx2 avx512f avx512bw avx512vl\n"
+    assert cpu_bf16_matmul(skylake) is False
+    assert cpu_bf16_matmul(skylake.replace("avx512vl", "avx512vl avx512_bf16")) is True
+    assert cpu_bf16_matmul(skylake.replace("avx512vl", "amx_bf16 amx_tile")) is True
+    assert cpu_bf16_matmul("model name\t: Apple M2\n") is None   # no flags line: unknown
 
 
 def test_bfloat16_update_reads_rounding_as_no_policy_change():

@@ -228,6 +228,22 @@ def test_rise_start_statistics_reach_progress_csv(tmp_path):
     assert "rise_bank/states" in row and "rise_bank/rises" in row
 
 
+@pytest.mark.parametrize("native", [False, True])
+def test_bfloat16_on_a_cpu_without_bf16_is_warned(tmp_path, monkeypatch, native):
+    """A bf16 update on a CPU that lacks native bf16 (4x slower there) is said in the log,
+    once, before training; on a CPU that has it, nothing is said."""
+    import baselines
+    import ftsr_bench.train as tr
+    monkeypatch.setattr(tr, "cpu_bf16_matmul", lambda: native)
+    m = baselines.get("ftsr")
+    task_cfg, ppo_cfg = tr.configs_for(m, "wheeled_biped", "mujoco", "flat", 8, 1, 0,
+                                       update_precision="bfloat16")
+    said = []
+    tr.train(m, task_cfg, ppo_cfg, 1, tmp_path, progress=False, log=said.append)
+    warned = [s for s in said if "bfloat16" in s and "avx512_bf16" in s]
+    assert len(warned) == (0 if native else 1), said
+
+
 def test_periodic_eval_is_the_protocol_on_the_current_policy(tmp_path):
     """--eval-every: eval.csv gets one row per evaluation, and its success is what `ftsr-bench
     eval` reports for the checkpoint of that iteration (same protocol, seed and episodes); a

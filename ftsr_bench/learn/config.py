@@ -8,6 +8,26 @@ NETWORK_PRESETS = {
     "paper": ((512, 256, 128), (256, 128)),   # the paper's Table I
 }
 UPDATE_PRECISIONS = ("float32", "bfloat16")
+BF16_CPU_FLAGS = ("avx512_bf16", "amx_bf16")   # x86 instructions that run a bf16 matmul natively
+
+
+def cpu_bf16_matmul(cpuinfo: str | None = None) -> bool | None:
+    """Whether this CPU multiplies bf16 natively (one of `BF16_CPU_FLAGS` in /proc/cpuinfo's
+    flags); None where that cannot be read. Without them torch converts, and a bf16 update
+    measured ~4x slower than float32 (README, "Learner timing")."""
+    if cpuinfo is None:
+        try:
+            with open("/proc/cpuinfo") as f:
+                cpuinfo = f.read()
+        except OSError:
+            return None
+    flags = set()
+    for line in cpuinfo.splitlines():
+        if line.startswith("flags"):
+            flags.update(line.partition(":")[2].split())
+    if not flags:
+        return None
+    return any(f in flags for f in BF16_CPU_FLAGS)
 IMITATION_POSE_DRAWS = ("equal", "size")   # learn/imitation.py GroupedReplay
 SYMMETRIES = ("none", "augment")
 
