@@ -9,6 +9,8 @@ NETWORK_PRESETS = {
 }
 UPDATE_PRECISIONS = ("float32", "bfloat16")
 BF16_CPU_FLAGS = ("avx512_bf16", "amx_bf16")   # x86 instructions that run a bf16 matmul natively
+IMITATION_POSE_DRAWS = ("equal", "size")   # learn/imitation.py GroupedReplay
+SYMMETRIES = ("none", "augment")
 
 
 def cpu_bf16_matmul(cpuinfo: str | None = None) -> bool | None:
@@ -28,8 +30,6 @@ def cpu_bf16_matmul(cpuinfo: str | None = None) -> bool | None:
     if not flags:
         return None
     return any(f in flags for f in BF16_CPU_FLAGS)
-IMITATION_POSE_DRAWS = ("equal", "size")   # learn/imitation.py GroupedReplay
-SYMMETRIES = ("none", "augment")
 
 
 @dataclass(frozen=True)
