@@ -125,8 +125,9 @@ def build_parser():
     t.add_argument("--rise-start-capacity", type=_range("rise-start-capacity", 1, 10_000_000), default=5000,
                    metavar="N", help="recorded rise states kept (FIFO, default 5000)")
     t.add_argument("--rise-start-draw", type=_choice("rise-start-draw", RISE_START_DRAWS), default="uniform",
-                   help="how a rise start's state is drawn: uniform over the bank, or frontier (a reverse "
-                        "curriculum: start heights the policy gets up from about half the time drawn most)")
+                   help="how a rise start's state is drawn: uniform over the bank, frontier (a reverse "
+                        "curriculum: start heights the policy gets up from about half the time drawn most), or "
+                        "stratified (every start-height bin alike)")
     t.add_argument("--rise-start-mirror", action="store_true",
                    help="each recorded rise also enters the bank as its mirror image (left <-> right)")
     t.add_argument("--assist-observed", type=_choice("assist-observed", ASSIST_OBSERVERS), default="teacher",

@@ -109,9 +109,9 @@ class TaskConfig:
     # training's own rises; flat ground only (states are stored relative to the spawn point)
     rise_starts: float = 0.0
     rise_start_capacity: int = 5000
-    # how a rise start's state is drawn: "uniform" over the bank, or "frontier" (a reverse
-    # curriculum: start heights the policy gets up from about half the time drawn most;
-    # rise_starts.py)
+    # how a rise start's state is drawn: "uniform" over the bank, "frontier" (a reverse
+    # curriculum: start heights the policy gets up from about half the time drawn most) or
+    # "stratified" (every start-height bin alike; rise_starts.py)
     rise_start_draw: str = "uniform"
     # each committed rise also enters the bank as its mirror image (y -> -y, pose left <-> right)
     rise_start_mirror: bool = False

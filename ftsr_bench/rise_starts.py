@@ -20,8 +20,13 @@ How a state is drawn (`TaskConfig.rise_start_draw`):
   uniformly within it. Most draws go to the heights the policy gets up from about half the
   time; heights it always or never gets up from keep a small share. As the policy masters a
   height, the frontier moves down the rise toward lying.
+- "stratified": every start-height bin that holds states alike, a state uniformly within it.
+  The uniform draw follows the bank's own make-up, and that differs by seed: a policy whose
+  assisted rises lift the trunk upright early fills its bank with high states, so it seldom
+  practises the low, tilted part of the rise it fails without help (README: seeds 12 and 13).
+  Stratified by height, every part of the rise gets the same share of starts.
 
-Both draws keep the per-bin outcomes, so the logs show success by start height either way.
+Every draw keeps the per-bin outcomes, so the logs show success by start height either way.
 
 With `TaskConfig.rise_start_mirror` each committed rise also enters as its mirror image
 (`state_mirror`): a rise from the right side is a rise from the left, so a pose the policy
@@ -49,7 +54,7 @@ import numpy as np
 HEIGHT_BINS = 6          # start-height bins between 0 and the success height
 OUTCOME_DECAY = 0.98     # per rise-start episode of the bin: a memory of ~50 episodes
 FRONTIER_FLOOR = 0.05    # the weight a bin the policy always (or never) gets up from keeps
-RISE_START_DRAWS = ("uniform", "frontier")
+RISE_START_DRAWS = ("uniform", "frontier", "stratified")
 
 
 def state_dim(num_joints: int) -> int:
@@ -85,7 +90,7 @@ class RiseStateBank:
     `record(ids, rows)` appends one state to each env's trace; `commit(ids)` moves those
     envs' traces into the bank (oldest states overwritten first); `clear(ids)` drops traces
     (episode over). `draw(k, rng)` returns k states, their origin poses and their height bins
-    (see the module docstring for the two draws); `record_outcome(bins, ok)` counts how
+    (see the module docstring for the draws); `record_outcome(bins, ok)` counts how
     rise-start episodes from those bins ended. All buffers are fixed-shape arrays (`BUFFERS`),
     so the task's exact resume keeps them."""
 
@@ -159,8 +164,11 @@ class RiseStateBank:
         else:
             bins = self.bins_of(self.bank[:n])
             count = np.bincount(bins, minlength=HEIGHT_BINS)
-            p = self.bin_success()
-            w = np.where(count > 0, np.maximum(4.0 * p * (1.0 - p), FRONTIER_FLOOR), 0.0)
+            if self.draw_mode == "frontier":
+                p = self.bin_success()
+                w = np.where(count > 0, np.maximum(4.0 * p * (1.0 - p), FRONTIER_FLOOR), 0.0)
+            else:   # stratified
+                w = (count > 0).astype(np.float64)
             per_row = (w / np.maximum(count, 1))[bins]
             j = rng.choice(n, size=k, p=per_row / per_row.sum())
         rows = self.bank[j].copy()

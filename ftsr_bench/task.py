@@ -50,8 +50,9 @@ Training-only options (`TaskConfig`; the evaluation protocol switches them all o
 | rise_starts      | fraction of resets from a state recorded part-way up an earlier rise,     |
 |                  | unassisted, actuated at once, outside the rise statistics (rise_starts.py)|
 | rise_start_mirror| each committed rise also enters the bank as its mirror image (y -> -y)   |
-| rise_start_draw  | "uniform" over the bank, or "frontier": start heights got up from about   |
-|                  | half the time drawn most (a reverse curriculum, rise_starts.py)          |
+| rise_start_draw  | "uniform" over the bank, "frontier": start heights got up from about     |
+|                  | half the time drawn most (a reverse curriculum), or "stratified": every  |
+|                  | start-height bin alike (rise_starts.py)                                  |
 | initial_stage    | stage the reward schedule starts in (continuing a staged run)            |
 """
 from __future__ import annotations

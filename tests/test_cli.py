@@ -37,7 +37,7 @@ def cli(*args, timeout=300):
     (["train", "--rise-starts", "1.5"], "rise-starts 1.5 out of range"),
     (["train", "--rise-starts", "0.3", "--terrain", "mixed", "--iterations", "1"],
      "terrain 'mixed' is not valid; valid choices: flat"),
-    (["train", "--rise-start-draw", "top"], "unknown rise-start-draw 'top'; valid choices: uniform, frontier"),
+    (["train", "--rise-start-draw", "top"], "unknown rise-start-draw 'top'; valid choices: uniform, frontier, stratified"),
     (["train", "--eval-terrain", "lava"], "unknown terrain 'lava'; valid choices: flat"),
     (["train", "--reset-std", "0.3", "--iterations", "1"], "needs init_from"),
     (["train", "--reset-std", "0.3", "--resume", "--out", "{tmp}"], "does not apply to a resume"),

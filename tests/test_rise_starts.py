@@ -112,8 +112,36 @@ def test_frontier_draw_goes_to_the_heights_the_policy_half_masters():
     assert np.allclose(bank.bin_outcomes[0], [200 * 0.98 ** 50 + 50, 50])
     assert bank.bin_outcomes[2].tolist() == [200, 100]
     # an unknown draw is refused, naming the choices
-    with pytest.raises(ValueError, match="'middle'.*uniform, frontier"):
+    with pytest.raises(ValueError, match="'middle'.*uniform, frontier, stratified"):
         RiseStateBank(1, 3, 4, 4, draw="middle")
+
+
+def test_stratified_draw_gives_every_filled_height_bin_the_same_share():
+    bank = RiseStateBank(num_envs=1, dim=3, trace_len=700, capacity=700, top_height=0.6, draw="stratified")
+    # a lopsided bank, as a policy that is lifted upright early fills it: 600 high states (bin 4,
+    # 0.45 m), 80 in the middle (bin 2), 20 low (bin 0); bins 1, 3, 5 empty
+    heights = np.concatenate([np.full(600, 0.45), np.full(80, 0.25), np.full(20, 0.05)])
+    for i, h in enumerate(heights):
+        bank.record(np.array([0]), np.array([[i, 0.0, h]]))
+    bank.commit(np.array([0]), np.array([2]))
+    rng = np.random.default_rng(3)
+    rows, poses, bins = bank.draw(9000, rng)
+    share = np.bincount(bins, minlength=6) / 9000
+    assert np.allclose(share[[0, 2, 4]], 1 / 3, atol=0.02) and share[[1, 3, 5]].sum() == 0
+    # within a bin every state alike: all 20 low states drawn, ~150 times each
+    low = rows[bins == 0, 0].astype(int)
+    assert set(low.tolist()) == set(range(680, 700))
+    assert np.bincount(low - 680).min() > 100
+    assert (poses == 2).all() and np.allclose(rows[:, 2], heights[rows[:, 0].astype(int)])
+    # the outcomes by bin are kept as with the other draws, and do not move the draw
+    bank.record_outcome(np.repeat([0, 4], 100), np.concatenate([np.zeros(100), np.ones(100)]))
+    _, _, again = bank.draw(9000, rng)
+    assert np.allclose(np.bincount(again, minlength=6)[[0, 2, 4]] / 9000, 1 / 3, atol=0.02)
+    # the uniform draw of the same bank follows its make-up instead (~86 % high)
+    uniform = RiseStateBank(num_envs=1, dim=3, trace_len=700, capacity=700, top_height=0.6)
+    uniform.bank[:], uniform.counters[0] = bank.bank, 700
+    _, _, ub = uniform.draw(9000, rng)
+    assert np.isclose((ub == 4).mean(), 600 / 700, atol=0.02)
 
 
 def test_rises_fill_the_bank_and_rise_starts_are_unassisted_and_kept_apart():
