@@ -60,7 +60,7 @@ class ForceGuidanceConfig:
     # ceiling the band cannot raise it above, and the learner starts a fresh optimizer: what the
     # staged phases did by hand at their boundaries (README: --force-scale-start 0.45 -> 0.145
     # -> 0.085 -> 0.07, a fresh optimizer each), where every one-command run's band held s at
-    # ~0.3. Measured on the --desired-kl 0.02 row (README "Results"): with the ceiling the
+    # ~0.3. Measured on the --desired-kl 0.02 row (docs/sixty_minute_attempts.md): with the ceiling the
     # assisted rise was lost after a step of x 0.5 or x 0.8
     adapt_stall: int = 0
     adapt_stall_factor: float = 0.5
