@@ -21,10 +21,10 @@ How a state is drawn (`TaskConfig.rise_start_draw`):
   time; heights it always or never gets up from keep a small share. As the policy masters a
   height, the frontier moves down the rise toward lying.
 - "stratified": every start-height bin that holds states alike, a state uniformly within it.
-  The uniform draw follows the bank's own make-up, and that differs by seed: a policy whose
-  assisted rises lift the trunk upright early fills its bank with high states, so it seldom
-  practises the low, tilted part of the rise it fails without help (README: seeds 12 and 13).
-  Stratified by height, every part of the rise gets the same share of starts.
+  The uniform draw follows the bank's own make-up, which differs by seed (seed 12's bank held
+  high, upright states and it failed the low, tilted part of the rise); stratified by height,
+  every part of the rise gets the same share of starts. Measured on seed 13: slower than the
+  uniform draw at every height (docs/sixty_minute_attempts.md), so an experiment.
 
 Every draw keeps the per-bin outcomes, so the logs show success by start height either way.
 
