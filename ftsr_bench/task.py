@@ -314,7 +314,7 @@ class FallRecoveryTask:
         if c.assist_motor_speed > 0:
             # motor headroom comes off with the force: the droop of the torque-speed line is what
             # turned a policy that rose from its back in 100 % of trials without it into 5 %
-            # (README, "Where the 60-minute bar comes from"); s_ep is fixed for the episode
+            # (docs/sixty_minute_attempts.md, "Where the 60-minute bar comes from"); s_ep is fixed for the episode
             params["velocity_limit_scale"] = 1.0 + c.assist_motor_speed * self.episode_force_scale(ids)
         if params:
             self.backend.randomize(ids, params)
