@@ -60,7 +60,7 @@ def build_parser():
     from backends import BACKENDS
     from robots import ROBOTS
 
-    from .config import ASSIST_OBSERVERS, FRICTION_COMBINE, POSES, RESTITUTION_COMBINE
+    from .config import ASSIST_OBSERVERS, EPISODE_SUCCESS_RULES, FRICTION_COMBINE, POSES, RESTITUTION_COMBINE
     from .evaluate import EVAL_FRICTION_COMBINE, EVAL_RESTITUTION_COMBINE
     from .force import ADAPT_STATISTICS, FORCE_SCHEDULES, WITHDRAW_MODES
     from .learn.config import IMITATION_POSE_DRAWS, NETWORK_PRESETS, SYMMETRIES, UPDATE_PRECISIONS
@@ -130,6 +130,12 @@ def build_parser():
                         "stratified (every start-height bin alike)")
     t.add_argument("--rise-start-mirror", action="store_true",
                    help="each recorded rise also enters the bank as its mirror image (left <-> right)")
+    t.add_argument("--episode-success", type=_choice("episode-success", EPISODE_SUCCESS_RULES),
+                   default="end_height",
+                   help="when a training episode counts as a success (the episode_success band, the pose "
+                        "curriculum, rise-start outcomes, logged success): end_height (base above the success "
+                        "height at the episode's end) or rose_and_held (the evaluation's rule: rose above it "
+                        "and never fell below the fall height afterwards)")
     t.add_argument("--assist-observed", type=_choice("assist-observed", ASSIST_OBSERVERS), default="teacher",
                    help="who sees the applied assist wrench: teacher (its privileged input, the paper) or "
                         "critic (the critic state instead; the actor cannot tell how much help it gets)")

@@ -18,6 +18,8 @@ GROUND_FRICTION = 1.0   # legged_gym's terrain static friction (the paper's Isaa
 GROUND_RESTITUTION = 0.0   # legged_gym's terrain restitution
 ASSIST_MODES = ("guidance", "curriculum", "none")
 ASSIST_OBSERVERS = ("teacher", "critic")   # who sees the applied assist wrench
+# when a training episode counts as a success (TaskConfig.episode_success)
+EPISODE_SUCCESS_RULES = ("end_height", "rose_and_held")
 
 
 @dataclass(frozen=True)
@@ -115,6 +117,12 @@ class TaskConfig:
     rise_start_draw: str = "uniform"
     # each committed rise also enters the bank as its mirror image (y -> -y, pose left <-> right)
     rise_start_mirror: bool = False
+    # when a finished training episode counts as a success, for every training-side episode
+    # statistic (the episode_success band, the pose curriculum, the rise starts' outcomes, the
+    # logged assisted/unassisted success): "end_height" = base above h_succ at the episode's end;
+    # "rose_and_held" = the evaluation's rule (metrics.py): rose above h_succ and never dropped
+    # below h_fall afterwards. They differ where a 20 s episode does not end standing still
+    episode_success: str = "end_height"
     # contact friction from the DR table's robot friction mu ~ U(0.1, 1.7): "average" = the
     # paper's simulator (IsaacGym/PhysX averages the two shapes' coefficients with the ground's
     # 1.0: (mu + 1) / 2 in [0.55, 1.35]); "robot" = mu itself ([0.1, 1.7]; ice at the low end)
@@ -171,6 +179,8 @@ class TaskConfig:
             bad("terrain", self.terrain, "flat (rise_starts > 0 stores states relative to a flat spawn point)")
         if self.rise_start_draw not in RISE_START_DRAWS:
             bad("rise_start_draw", self.rise_start_draw, ", ".join(RISE_START_DRAWS))
+        if self.episode_success not in EPISODE_SUCCESS_RULES:
+            bad("episode_success", self.episode_success, ", ".join(EPISODE_SUCCESS_RULES))
         if not 1 <= self.rise_start_capacity <= 10_000_000:
             bad("rise_start_capacity", self.rise_start_capacity, "1..10000000")
         if self.assist_observed not in ASSIST_OBSERVERS:

@@ -174,6 +174,10 @@ class FallRecoveryTask:
         self.in_first_episode = np.ones(n, dtype=bool)
         self._ep_stats_pose = np.zeros((4, 2))  # per pose: finished assisted episodes, of those ending above h_succ
         self._ep_stats_off = np.zeros(2)       # the same for the unassisted (assist dropout) episodes, all poses
+        # the evaluation's success rule per running episode (TaskConfig.episode_success
+        # "rose_and_held"): base rose above h_succ, and fell below h_fall after that
+        self._ep_rose = np.zeros(n, dtype=bool)
+        self._ep_fell_after = np.zeros(n, dtype=bool)
         self.pose_success = np.full(4, 0.5)   # smoothed success per pose (episode end above h_succ)
         # rise-state starts (TaskConfig.rise_starts): which episodes began from a recorded rise
         # state, whether this episode's rise is already in the bank, and their episodes' results
@@ -251,15 +255,21 @@ class FallRecoveryTask:
         w = 1.0 - self.pose_success + 0.2
         return w / w.sum()
 
-    def _track_poses(self, ids, final_height):
-        """Update the smoothed success per pose; returns which finished episodes succeeded."""
-        ok = final_height > self.spec.success_height
+    def episode_succeeded(self, ids, final_height):
+        """Which finished episodes `ids` count as successes (TaskConfig.episode_success): the base
+        above h_succ at the end, or the evaluation's rule (rose above h_succ, never below h_fall
+        afterwards). Call before the envs are reset."""
+        if self.cfg.episode_success == "rose_and_held":
+            return self._ep_rose[ids] & ~self._ep_fell_after[ids]
+        return final_height > self.spec.success_height
+
+    def _track_poses(self, ids, ok):
+        """Update the smoothed success per pose from the finished episodes' successes `ok`."""
         p = self.pose_idx[ids]
         for i in range(4):
             m = p == i
             if np.any(m):
                 self.pose_success[i] += 0.05 * (float(ok[m].mean()) - self.pose_success[i])
-        return ok
 
     def _reset(self, ids):
         k = len(ids)
@@ -309,6 +319,8 @@ class FallRecoveryTask:
         self.assist_offset[ids] = self.rng.random(k) if c.assist_spread > 0 else 0.0
         self.rise_start[ids] = False
         self._rise_reached[ids] = False
+        self._ep_rose[ids] = False
+        self._ep_fell_after[ids] = False
         if self.rise_bank is not None:
             self._rise_from_bank(ids)
         if c.assist_motor_speed > 0:
@@ -481,6 +493,10 @@ class FallRecoveryTask:
         self.state = s = self.backend.state()
         self._refresh_derived()
         self.t += 1
+        # the evaluation's success rule, in metrics.EpisodeMetrics' order (a fall counts only
+        # after a step that began above h_succ)
+        self._ep_fell_after |= self._ep_rose & (self.height < sp.fall_height)
+        self._ep_rose |= self.height > sp.success_height
         # lying idle: trunk on the ground and below h1, for more than idle_s
         lying = s.trunk_contact & (self.height < sp.stage_heights[0])
         self.idle = np.where(lying, self.idle + 1, 0)
@@ -544,9 +560,9 @@ class FallRecoveryTask:
             info["final_first_episode"] = self.in_first_episode[done_ids].copy()
             rise = info["final_rise_start"] = self.rise_start[done_ids].copy()
             if not c.standing_reset:
-                ok = info["final_height"] > sp.success_height
+                ok = self.episode_succeeded(done_ids, info["final_height"])
                 if np.any(~rise):   # the pose curriculum and the statistics are of rises from lying
-                    self._track_poses(done_ids[~rise], info["final_height"][~rise])
+                    self._track_poses(done_ids[~rise], ok[~rise])
                 helped = self.assist_on[done_ids]   # episodes that had assistance (never a rise start)
                 off = ~helped & ~rise
                 self._ep_stats_off += (off.sum(), (off & ok).sum())
@@ -680,7 +696,8 @@ class FallRecoveryTask:
     _BUFFERS = ("t", "idle", "action", "last_action", "last_last_action", "last_qvel", "commands",
                 "force", "torque", "history", "_stats", "pose_idx", "pose_success", "assist_on",
                 "assist_offset", "_ep_stats_off", "in_first_episode", "_stats_helped",
-                "_ep_stats_pose", "rise_start", "_rise_reached", "_ep_stats_rise", "rise_bin")
+                "_ep_stats_pose", "rise_start", "_rise_reached", "_ep_stats_rise", "rise_bin",
+                "_ep_rose", "_ep_fell_after")
 
     def full_state(self) -> dict:
         """The whole simulation + task state (for exact resume), numpy arrays as torch tensors."""

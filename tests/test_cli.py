@@ -38,6 +38,8 @@ def cli(*args, timeout=300):
     (["train", "--rise-starts", "0.3", "--terrain", "mixed", "--iterations", "1"],
      "terrain 'mixed' is not valid; valid choices: flat"),
     (["train", "--rise-start-draw", "top"], "unknown rise-start-draw 'top'; valid choices: uniform, frontier, stratified"),
+    (["train", "--episode-success", "final"],
+     "unknown episode-success 'final'; valid choices: end_height, rose_and_held"),
     (["train", "--eval-terrain", "lava"], "unknown terrain 'lava'; valid choices: flat"),
     (["train", "--reset-std", "0.3", "--iterations", "1"], "needs init_from"),
     (["train", "--reset-std", "0.3", "--resume", "--out", "{tmp}"], "does not apply to a resume"),
@@ -104,7 +106,9 @@ def test_train_flags_map_onto_train_options():
     assert task.assist_spread == 0.9 and task.force.withdraw == "height" and task.assist_motor_speed == 3.0
     flat, _ = configs_for(baselines.get("ftsr"), "wheeled_biped", "mujoco", "flat", 8, 10, 0, train_options(
         parser.parse_args(["train", "--rise-starts", "0.25", "--rise-start-capacity", "800",
-                           "--rise-start-draw", "frontier", "--rise-start-mirror"])))
+                           "--rise-start-draw", "frontier", "--rise-start-mirror",
+                           "--episode-success", "rose_and_held"])))
     assert (flat.rise_starts, flat.rise_start_capacity, flat.rise_start_draw) == (0.25, 800, "frontier")
-    assert flat.rise_start_mirror
+    assert flat.rise_start_mirror and flat.episode_success == "rose_and_held"
+    assert task.episode_success == "end_height"   # the default: every documented run's rule
     assert (task.force.adapt_stall, task.force.adapt_stall_factor, task.force.adapt_stall_ceiling) == (150, 0.4, False)

@@ -179,7 +179,8 @@ def test_pose_curriculum_samples_failed_poses_more():
     assert np.allclose(counts / 8000, w / w.sum(), atol=0.02)
     # episode outcomes move each pose's smoothed success by 5 % of the gap
     t.pose_idx[:] = (0, 0, 1, 1, 2, 2, 3, 3)
-    t._track_poses(np.arange(8), np.array([0.1, 0.1, 0.7, 0.7, 0.7, 0.1, 0.7, 0.7]))
+    heights = np.array([0.1, 0.1, 0.7, 0.7, 0.7, 0.1, 0.7, 0.7])
+    t._track_poses(np.arange(8), t.episode_succeeded(np.arange(8), heights))
     assert np.allclose(t.pose_success, (0.95, 0.05, 0.5, 0.525))
     # without the flag the poses stay uniform
     u = FallRecoveryTask(TaskConfig(num_envs=2, randomize=False, assist="none"))
@@ -409,3 +410,34 @@ def test_evaluation_crosses_every_pose_with_every_terrain_level():
         assert pairs == {(p, t) for p in range(4) for t in range(4)}
     finally:
         task.backend.close()
+
+
+def test_episode_success_rule_end_height_or_the_evaluations():
+    """TaskConfig.episode_success: "end_height" counts an episode whose base ends above h_succ;
+    "rose_and_held" is the evaluation's rule (metrics.EpisodeMetrics: rose above h_succ, never
+    below h_fall afterwards). Four scripted 1 s episodes (heights read as set here, h_succ 0.65,
+    h_fall 0.30): up at the end; up then fallen; up then crouched at 0.5 m; never up."""
+    def script(t):                                   # per-env height at episode step t (1..50)
+        up = (t >= 10) & (t <= 20)
+        return np.array([0.7 if t > 20 else 0.1,
+                         0.7 if up else (0.2 if t > 20 else 0.1),
+                         0.7 if up else (0.5 if t > 20 else 0.1),
+                         0.1])
+    seen = {}
+    for rule in ("end_height", "rose_and_held"):
+        task = FallRecoveryTask(TaskConfig(num_envs=4, randomize=False, unactuated_s=0.0, episode_s=1.0,
+                                           episode_success=rule))
+        real_refresh = task._refresh_derived
+        def scripted(task=task, real_refresh=real_refresh):
+            real_refresh()
+            task.height[:] = script(int(task.t[0]) + 1)   # called just before t counts this step
+        task._refresh_derived = scripted
+        for _ in range(task.max_steps):
+            task.step(np.zeros((4, 8)))
+        stats = task.end_rollout(1)
+        seen[rule] = stats["assisted_episode_success"]
+        task.backend.close()
+    assert seen["end_height"] == pytest.approx(0.25)          # env 0 only
+    assert seen["rose_and_held"] == pytest.approx(0.5)        # envs 0 and 2
+    with pytest.raises(ValueError, match="episode_success 'final'.*end_height, rose_and_held"):
+        TaskConfig(episode_success="final")
