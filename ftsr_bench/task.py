@@ -53,6 +53,9 @@ Training-only options (`TaskConfig`; the evaluation protocol switches them all o
 | rise_start_draw  | "uniform" over the bank, "frontier": start heights got up from about     |
 |                  | half the time drawn most (a reverse curriculum), or "stratified": every  |
 |                  | start-height bin alike (rise_starts.py)                                  |
+| episode_success  | when a finished episode counts as a success for the training statistics: |
+|                  | "end_height" (base above h_succ at its end) or "rose_and_held" (the      |
+|                  | evaluation's rule: rose above h_succ, never below h_fall afterwards)     |
 | initial_stage    | stage the reward schedule starts in (continuing a staged run)            |
 """
 from __future__ import annotations
