@@ -140,7 +140,7 @@ def build_parser():
                    help="who sees the applied assist wrench: teacher (its privileged input, the paper) or "
                         "critic (the critic state instead; the actor cannot tell how much help it gets)")
     t.add_argument("--adapt-statistic", type=_choice("adapt-statistic", ADAPT_STATISTICS),
-                   default="frac_above_h2", help="what --adapt-band applies to: frac_above_h2 (actuated env-steps above h2, all envs), episode_success (assisted episodes of the rollout that ended above the success height) or assisted_frac_above_h2 (the first over assisted episodes only)")
+                   default="frac_above_h2", help="what --adapt-band applies to: frac_above_h2 (actuated env-steps above h2, all envs), episode_success (assisted episodes of the rollout that succeeded, by --episode-success) or assisted_frac_above_h2 (the first over assisted episodes only)")
     t.add_argument("--initial-stage", type=_range("initial-stage", 0, 2), default=0,
                    help="stage the reward schedule starts in (when continuing a staged run with --init-from)")
     t.add_argument("--episode-s", type=_range("episode-s", 1.0, 600.0, float), default=None,

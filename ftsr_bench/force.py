@@ -45,7 +45,8 @@ class ForceGuidanceConfig:
     adapt_low: float = 0.3
     adapt_start: float = 1.0    # initial s (e.g. lower when continuing from an assisted policy)
     # the statistic the band applies to: "frac_above_h2" (actuated env-steps above h2) or
-    # "episode_success" (assisted episodes of the rollout that ended above h_succ) or
+    # "episode_success" (assisted episodes of the rollout that succeeded, by
+    # TaskConfig.episode_success: above h_succ at the end, or the evaluation's rule) or
     # "assisted_frac_above_h2" (the first, over the assisted episodes' env-steps only: with assist
     # dropout the unassisted envs, lying, would otherwise hold the statistic down)
     adapt_statistic: str = "frac_above_h2"

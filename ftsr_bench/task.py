@@ -175,13 +175,13 @@ class FallRecoveryTask:
         self.assist_on = np.ones(n, dtype=bool)
         self.assist_offset = np.zeros(n)       # per-episode v of assist_spread: s_env = max(0, s - spread v)
         self.in_first_episode = np.ones(n, dtype=bool)
-        self._ep_stats_pose = np.zeros((4, 2))  # per pose: finished assisted episodes, of those ending above h_succ
+        self._ep_stats_pose = np.zeros((4, 2))  # per pose: finished assisted episodes, of those successful (episode_success)
         self._ep_stats_off = np.zeros(2)       # the same for the unassisted (assist dropout) episodes, all poses
         # the evaluation's success rule per running episode (TaskConfig.episode_success
         # "rose_and_held"): base rose above h_succ, and fell below h_fall after that
         self._ep_rose = np.zeros(n, dtype=bool)
         self._ep_fell_after = np.zeros(n, dtype=bool)
-        self.pose_success = np.full(4, 0.5)   # smoothed success per pose (episode end above h_succ)
+        self.pose_success = np.full(4, 0.5)   # smoothed success per pose (TaskConfig.episode_success's rule)
         # rise-state starts (TaskConfig.rise_starts): which episodes began from a recorded rise
         # state, whether this episode's rise is already in the bank, and their episodes' results
         self.rise_start = np.zeros(n, dtype=bool)
@@ -665,7 +665,7 @@ class FallRecoveryTask:
                 elif c.force.adapt_statistic == "assisted_frac_above_h2":
                     if self._stats_helped[1] > 0:
                         self.adaptive.update(stats["assisted_frac_above_h2"])
-                elif ep_stats[0] > 0:     # fraction of assisted episodes that ended standing
+                elif ep_stats[0] > 0:     # fraction of assisted episodes that succeeded
                     self.adaptive.update(ep_stats[1] / ep_stats[0])
         if c.force.adapt_stall and schedules:   # the stall step (ForceGuidanceConfig.adapt_stall)
             stats["stall_dropped"] = any(a.dropped for a in schedules)
