@@ -14,6 +14,14 @@ from __future__ import annotations
 import numpy as np
 
 
+def track_success(rose, fell_after, height, h_succ, h_fall):
+    """One step of the success rule, in place on per-env bools: a fall below h_fall counts only
+    after a step that began above h_succ; success = rose & ~fell_after. The one definition of
+    the rule, shared by the evaluation (EpisodeMetrics) and training (TaskConfig.episode_success)."""
+    fell_after |= rose & (height < h_fall)
+    rose |= height > h_succ
+
+
 class EpisodeMetrics:
     def __init__(self, num_envs, leg_idx, h_succ, h_fall, dt=0.02, unactuated_steps=30):
         n = num_envs
@@ -51,8 +59,7 @@ class EpisodeMetrics:
             self.feet_sum += np.where(standing_before, disp, 0.0)
             self.stand_steps += standing_before
         self.last_feet = foot_pos.copy()
-        self.fell_after |= standing_before & (height < self.h_fall)
-        self.stood |= height > self.h_succ
+        track_success(self.stood, self.fell_after, height, self.h_succ, self.h_fall)
 
     def result(self):
         succ = self.stood & ~self.fell_after

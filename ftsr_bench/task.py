@@ -69,6 +69,7 @@ import robots
 
 from .config import GROUND_FRICTION, GROUND_RESTITUTION, MIRROR_POSES, POSES, TaskConfig
 from .force import AdaptiveScale, ForceCurriculum, assist_costs, assist_wrench, time_factor
+from .metrics import track_success
 from .rewards import RewardInputs, RewardTable, StageSchedule
 from .rise_starts import RiseStateBank, pack, state_dim, state_mirror, unpack
 from .rotations import projected_gravity, quat_from_euler, quat_rotate_inverse, yaw_of
@@ -496,10 +497,8 @@ class FallRecoveryTask:
         self.state = s = self.backend.state()
         self._refresh_derived()
         self.t += 1
-        # the evaluation's success rule, in metrics.EpisodeMetrics' order (a fall counts only
-        # after a step that began above h_succ)
-        self._ep_fell_after |= self._ep_rose & (self.height < sp.fall_height)
-        self._ep_rose |= self.height > sp.success_height
+        # the evaluation's success rule (TaskConfig.episode_success "rose_and_held")
+        track_success(self._ep_rose, self._ep_fell_after, self.height, sp.success_height, sp.fall_height)
         # lying idle: trunk on the ground and below h1, for more than idle_s
         lying = s.trunk_contact & (self.height < sp.stage_heights[0])
         self.idle = np.where(lying, self.idle + 1, 0)
