@@ -38,7 +38,9 @@ class RobotState:
                                                   # step (numerical blow-up); its state is meaningless
 
 
-def check_step_args(n, spec, joint_targets, wheel_velocity_targets, wrench):
+def check_step_args(n, spec, joint_targets, wheel_velocity_targets, wrench, lift=None):
+    """Validated float64 arrays of `step`'s arguments. lift (N,) or None: the fraction of every
+    robot body's weight that an upward force at its CoM cancels (gravity reduced per env)."""
     j, w = spec.num_joints, len(spec.wheel_joints)
     jt = np.asarray(joint_targets, dtype=np.float64)
     wv = np.asarray(wheel_velocity_targets, dtype=np.float64)
@@ -51,7 +53,14 @@ def check_step_args(n, spec, joint_targets, wheel_velocity_targets, wrench):
         if f.shape != (n, 3) or t.shape != (n, 3):
             raise ValueError(f"wrench arrays must be {(n, 3)}, got {f.shape} and {t.shape}")
         wrench = (f, t)
-    return jt, wv, wrench
+    if lift is not None:
+        lift = np.asarray(lift, dtype=np.float64)
+        if lift.shape != (n,):
+            raise ValueError(f"lift shape {lift.shape}, expected {(n,)}")
+        if not np.all((lift >= 0) & (lift <= 1)):
+            raise ValueError(f"lift fractions must be in [0, 1], got {lift.min()} .. {lift.max()}")
+        return jt, wv, wrench, lift
+    return jt, wv, wrench, None
 
 
 def restitution_to_dampratio(e):

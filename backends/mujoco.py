@@ -3,7 +3,8 @@ simulation per environment, all cores as threads.
 
 Each policy step runs `substeps` physics steps one at a time so that the shared actuation
 function (backends/actuation.py) computes torques at physics rate from the current state;
-the base wrench is written to `xfrc_applied` (world frame, at the base CoM) every substep.
+the base wrench is written to `xfrc_applied` (world frame, at the base CoM) every substep, and
+a lift (reduced gravity) as an upward force f m_b g at every robot body's CoM.
 Motor actuators take the torque as ctrl (gear 1, no ctrl clipping: the motor model clips).
 """
 from __future__ import annotations
@@ -120,6 +121,8 @@ class MujocoBackend:
         self.base_id = m.body(robot_spec.base_link).id
         self.foot_ids = np.array([m.body(b).id for b in robot_spec.foot_links])
         self.trunk_ids = np.array([m.body(b).id for b in robot_spec.trunk_links])
+        self.robot_bodies = slice(1, m.nbody)     # every body but the world (which holds the terrain)
+        self.gravity = float(-m.opt.gravity[2])
         self.robot_geoms = np.flatnonzero(m.geom_contype == ROBOT_CONTYPE)
         b = self.batch
         self.qpos, self.qvel = b.bind("qpos"), b.bind("qvel")
@@ -155,16 +158,21 @@ class MujocoBackend:
         self.failed[ids] = False
         self.batch.forward(ids)
 
-    def step(self, joint_targets, wheel_velocity_targets, wrench=None, substeps=4):
+    def step(self, joint_targets, wheel_velocity_targets, wrench=None, substeps=4, lift=None):
+        """lift (N,) or None: fraction of each robot body's weight cancelled by an upward force
+        at its CoM (xfrc_applied acts at the CoM), i.e. gravity (1 - lift) g for that env."""
         n = self.num_envs
-        jt, wv, wrench = check_step_args(n, self.spec, joint_targets, wheel_velocity_targets, wrench)
+        jt, wv, wrench, lift = check_step_args(n, self.spec, joint_targets, wheel_velocity_targets, wrench, lift)
         a = self.act
         a.set_targets(jt, wv)
-        if wrench is None:
-            self.xfrc[:, self.base_id] = 0.0
-        else:
-            self.xfrc[:, self.base_id, 0:3] = wrench[0]
-            self.xfrc[:, self.base_id, 3:6] = wrench[1]
+        self.xfrc[:, self.robot_bodies] = 0.0
+        if lift is not None:
+            masses = self.batch.expanded("body_mass")   # per env once the base mass is randomized
+            masses = self.model.body_mass if masses is None else np.asarray(masses)
+            self.xfrc[:, self.robot_bodies, 2] = lift[:, None] * masses[..., self.robot_bodies] * self.gravity
+        if wrench is not None:
+            self.xfrc[:, self.base_id, 0:3] += wrench[0]
+            self.xfrc[:, self.base_id, 3:6] += wrench[1]
         t0 = self.time.copy()
         for _ in range(substeps):
             tau = actuate(a.q_target, a.v_target, self.qpos[:, self.qsl], self.qvel[:, self.vsl],
@@ -251,8 +259,8 @@ class MujocoBackend:
     def state(self) -> RobotState:
         qpos, qvel = self.qpos, self.qvel
         cf = self.cfrc_ext
-        trunk_f = cf[:, self.trunk_ids, 3:6].copy()
-        trunk_f[:, 0] -= self.xfrc[:, self.base_id, 0:3]   # cfrc_ext includes xfrc_applied
+        # cfrc_ext includes xfrc_applied (the assist wrench, the lift): only the ground's part counts
+        trunk_f = cf[:, self.trunk_ids, 3:6] - self.xfrc[:, self.trunk_ids, 0:3]
         return RobotState(
             base_pos=qpos[:, 0:3].copy(), base_quat=qpos[:, 3:7].copy(),
             base_lin_vel=qvel[:, 0:3].copy(), base_ang_vel=qvel[:, 3:6].copy(),

@@ -38,9 +38,11 @@ TILE_MARGIN = 1.0  # m of heightfield loaded around each env's tile
 SLOT_GAP = 2.0     # m of void between neighbouring robots' ground patches
 # collision filter: robots (group ROBOT) collide with the ground (group GROUND) only
 GROUND_GROUP, ROBOT_GROUP = 1, 2
+GRAVITY = 9.81     # m/s^2, the worlds' gravity (the lift's weights use it too)
 
 
 # -- quaternion helpers (w, x, y, z) -------------------------------------------------------
+
 def _cross(a, b):
     """a x b over the last axis; np.cross costs ~16 us a call on small arrays, this ~3 us."""
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
@@ -114,7 +116,7 @@ def _load_ground(c, pb, ground, offset=(0.0, 0.0)):
 def _client(pb):
     from pybullet_utils import bullet_client
     c = bullet_client.BulletClient(connection_mode=pb.DIRECT)
-    c.setGravity(0, 0, -9.81)
+    c.setGravity(0, 0, -GRAVITY)
     c.setTimeStep(PHYSICS_DT)
     c.setPhysicsEngineParameter(numSubSteps=0, numSolverIterations=50, enableConeFriction=1)
     return c
@@ -208,6 +210,8 @@ class _Robot:
             c.changeDynamics(r, l, lateralFriction=1.0, restitution=0.0)
             c.setCollisionFilterGroupMask(r, l, ROBOT_GROUP, GROUND_GROUP)
         self.base_mass0 = c.getDynamicsInfo(r, -1)[0]
+        # the lift's per-link weights (base first; its entry follows the randomized base mass)
+        self.link_weights = [c.getDynamicsInfo(r, l)[0] * GRAVITY for l in self.all_links]
         self.com_local = np.array(c.getDynamicsInfo(r, -1)[3])  # base inertial frame in link frame
         self.total_mass = sum(c.getDynamicsInfo(r, l)[0] for l in self.all_links)
         # the hot path calls the module functions with physicsClientId directly: the
@@ -221,6 +225,8 @@ class _Robot:
         self._base = functools.partial(pb.getBasePositionAndOrientation, r, physicsClientId=cid)
         self._force = functools.partial(pb.applyExternalForce, r, -1, physicsClientId=cid)
         self._torque = functools.partial(pb.applyExternalTorque, r, -1, physicsClientId=cid)
+        self._link_force = functools.partial(pb.applyExternalForce, r, physicsClientId=cid)
+        self._link_coms = functools.partial(pb.getLinkStates, r, self.all_links[1:], physicsClientId=cid)
 
     # link frame <-> inertial frame
     def reset(self, pos, quat, qj, lin=None, ang_body=None, qdj=None):
@@ -241,6 +247,16 @@ class _Robot:
         com, _ = self._base()
         self._force(force, com, self.pb.WORLD_FRAME)
         self._torque(torque, self.pb.WORLD_FRAME)
+
+    def lift(self, fraction):
+        """An upward force of `fraction` x its weight at every link's CoM (gravity reduced),
+        world frame; re-applied on every substep like the wrench."""
+        com, _ = self._base()
+        wf = self.pb.WORLD_FRAME
+        self._force((0.0, 0.0, fraction * self.link_weights[0]), com, wf)
+        for l, w, ls in zip(self.all_links[1:], self.link_weights[1:], self._link_coms()):
+            if w > 0:
+                self._link_force(l, (0.0, 0.0, fraction * w), ls[0], wf)   # ls[0]: the link's CoM
 
     def raw_state(self):
         """This robot's engine read-out as plain Python values (no numpy: ~10 tiny-array calls
@@ -277,6 +293,7 @@ class _Robot:
                 c.changeDynamics(r, l, **kw)
         if "base_mass_offset" in p:
             c.changeDynamics(r, -1, mass=float(self.base_mass0 + p["base_mass_offset"]))
+            self.link_weights[0] = float(self.base_mass0 + p["base_mass_offset"]) * GRAVITY
 
     def describe(self):
         c, r = self.c, self.robot
@@ -321,8 +338,9 @@ def _worker(conn, spec, patches, offsets, tiles):
         cmd, arg = conn.recv()
         try:
             if cmd == "step":
-                jt, wv, wrench, substeps = arg
+                jt, wv, wrench, substeps, lift = arg
                 act.set_targets(jt, wv)
+                lifted = [] if lift is None else [(i, f) for i, f in enumerate(lift.tolist()) if f > 0]
                 if wrench is None:
                     has, wf, wt = [False] * n, None, None
                 else:
@@ -337,6 +355,8 @@ def _worker(conn, spec, patches, offsets, tiles):
                         set_tau[i](forces=t)
                         if has[i]:   # a zero wrench needs no calls
                             robots[i].push(wf[i], wt[i])
+                    for i, f in lifted:
+                        robots[i].lift(f)
                     sim.step()
                     joints = read_joints()
                 act.torque[:] = tau
@@ -493,10 +513,13 @@ class PybulletBackend:
             msgs.append(("reset", items))
         self._call(msgs)
 
-    def step(self, joint_targets, wheel_velocity_targets, wrench=None, substeps=4):
-        jt, wv, wrench = check_step_args(self.num_envs, self.spec, joint_targets, wheel_velocity_targets, wrench)
+    def step(self, joint_targets, wheel_velocity_targets, wrench=None, substeps=4, lift=None):
+        """lift (N,) or None: fraction of each link's weight cancelled by an upward force at its
+        CoM, i.e. gravity (1 - lift) g for that env (as the MuJoCo backend)."""
+        jt, wv, wrench, lift = check_step_args(self.num_envs, self.spec, joint_targets, wheel_velocity_targets,
+                                               wrench, lift)
         msgs = [("step", (jt[ids], wv[ids], None if wrench is None else (wrench[0][ids], wrench[1][ids]),
-                          substeps)) for ids in self.split]
+                          substeps, None if lift is None else lift[ids])) for ids in self.split]
         self._call(msgs)
 
     def state(self) -> RobotState:
