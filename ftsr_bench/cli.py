@@ -62,7 +62,7 @@ def build_parser():
 
     from .config import ASSIST_OBSERVERS, EPISODE_SUCCESS_RULES, FRICTION_COMBINE, POSES, RESTITUTION_COMBINE
     from .evaluate import EVAL_FRICTION_COMBINE, EVAL_RESTITUTION_COMBINE
-    from .force import ADAPT_STATISTICS, FORCE_SCHEDULES, WITHDRAW_MODES
+    from .force import ADAPT_STATISTICS, ASSIST_FORMS, FORCE_SCHEDULES, WITHDRAW_MODES
     from .learn.config import IMITATION_POSE_DRAWS, NETWORK_PRESETS, SYMMETRIES, UPDATE_PRECISIONS
     from .rise_starts import RISE_START_DRAWS
     from .terrain import TERRAIN_NAMES
@@ -111,6 +111,11 @@ def build_parser():
                    help="fraction of training episodes with no assistance at all")
     t.add_argument("--force-withdraw", type=_choice("force-withdraw", WITHDRAW_MODES), default="scale",
                    help="what the time factor s withdraws: scale (Eq. 4) or height (the height the help reaches)")
+    t.add_argument("--assist-form", type=_choice("assist-form", ASSIST_FORMS), default="wrench",
+                   help="the help: wrench (Eq. 4's force and torque at the base) or lift (reduced gravity: "
+                        "s x --lift-max of every body's weight cancelled at its CoM)")
+    t.add_argument("--lift-max", type=_range("lift-max", 0.05, 1.0, float), default=0.8,
+                   help="with --assist-form lift: the fraction of the weight cancelled at s = 1 (default 0.8)")
     t.add_argument("--assist-spread", type=_range("assist-spread", 0.0, 1.0, float), default=0.0,
                    help="each assisted episode gets its own time factor max(0, s - SPREAD v), v ~ U(0, 1)")
     t.add_argument("--assist-per-pose", action="store_true",

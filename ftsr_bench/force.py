@@ -13,6 +13,13 @@ exactly upside down uses the body y axis as rotation axis.
 
 Costs per step (the constrained-RL signals): C1 = |F| / F_max, C2 = |T| / T_max.
 
+Variant (`ForceGuidanceConfig.form = "lift"`, an experiment): reduced gravity instead of the base
+wrench. Every robot body gets an upward force s L m_b g at its CoM (L = `lift_max`), so the robot
+moves as under gravity (1 - s L) g: no height gate, no righting torque, nothing that hoists the
+trunk alone. The motion it makes easier is the unassisted one, slowed; Eq. 4's lift lets a policy
+hang its trunk on the help, which no unassisted rise can do. For the observation and C1 the help
+is reported as its total, F = s L m g e_z at the base (T = 0).
+
 Variant (`ForceGuidanceConfig.withdraw = "height"`, an experiment): s moves the reach instead of
 the size, F = k(h; h_floor + s (h_cmd - h_floor)) F_max e_z (and T alike), so the top of the rise
 is the first part left to the policy.
@@ -27,6 +34,7 @@ from .rotations import body_y_axis, body_z_axis
 
 FORCE_SCHEDULES = ("time", "adaptive")
 WITHDRAW_MODES = ("scale", "height")
+ASSIST_FORMS = ("wrench", "lift")
 ADAPT_STATISTICS = ("frac_above_h2", "episode_success", "assisted_frac_above_h2")
 
 
@@ -56,6 +64,10 @@ class ForceGuidanceConfig:
     # the help shrinks towards the lying heights (at s = 0 nothing above h_floor is helped)
     withdraw: str = "scale"
     h_floor: float = 0.1        # m, below the base height of a lying robot
+    # the help's form: "wrench" = Eq. 4's base force and torque; "lift" = reduced gravity, the
+    # fraction s * lift_max of every body's weight cancelled at its CoM (see the module docstring)
+    form: str = "wrench"
+    lift_max: float = 0.8
     # stall step (adaptive only; 0 = off): when the band has held s (statistic >= adapt_low)
     # for `adapt_stall` updates without a new low, s <- s * `adapt_stall_factor`, the new s a
     # ceiling the band cannot raise it above, and the learner starts a fresh optimizer: what the
@@ -79,6 +91,14 @@ class ForceGuidanceConfig:
         if self.withdraw not in WITHDRAW_MODES:
             raise ValueError(f"ForceGuidanceConfig.withdraw {self.withdraw!r} is not valid; "
                              f"valid choices: {', '.join(WITHDRAW_MODES)}")
+        if self.form not in ASSIST_FORMS:
+            raise ValueError(f"ForceGuidanceConfig.form {self.form!r} is not valid; "
+                             f"valid choices: {', '.join(ASSIST_FORMS)}")
+        if not 0 < self.lift_max <= 1:
+            raise ValueError(f"ForceGuidanceConfig.lift_max = {self.lift_max} must be in (0, 1]")
+        if self.form == "lift" and self.withdraw != "scale":
+            raise ValueError(f"ForceGuidanceConfig.withdraw {self.withdraw!r} applies to Eq. 4's wrench; "
+                             f"form 'lift' takes withdraw 'scale'")
         if not 0 <= self.adapt_start <= 1:
             raise ValueError(f"ForceGuidanceConfig.adapt_start = {self.adapt_start} must be in [0, 1]")
         if not (0 < self.adapt_step <= 1 and 0 <= self.adapt_low <= self.adapt_high <= 1):
@@ -192,6 +212,13 @@ def assist_wrench(height, h_cmd, quat, iteration, cfg: ForceGuidanceConfig, scal
     force[:, 2] = gain * cfg.f_max
     torque = (gain * cfg.t_max)[:, None] * upright_rotation_vector(np.asarray(quat, dtype=np.float64))
     return force, torque
+
+
+def lift_fraction(n, iteration, cfg: ForceGuidanceConfig, scale=None):
+    """form "lift": the fraction of each body's weight cancelled, s * lift_max, (n,). `scale` as
+    in `assist_wrench` (a number or one per env)."""
+    s = time_factor(iteration, cfg.t_tag) if scale is None else np.asarray(scale, dtype=np.float64)
+    return np.broadcast_to(s * cfg.lift_max, (n,)).astype(np.float64)
 
 
 def assist_costs(force, torque, cfg: ForceGuidanceConfig):

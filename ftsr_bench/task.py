@@ -68,7 +68,7 @@ import backends
 import robots
 
 from .config import GROUND_FRICTION, GROUND_RESTITUTION, MIRROR_POSES, POSES, TaskConfig
-from .force import AdaptiveScale, ForceCurriculum, assist_costs, assist_wrench, time_factor
+from .force import AdaptiveScale, ForceCurriculum, assist_costs, assist_wrench, lift_fraction, time_factor
 from .metrics import track_success
 from .rewards import RewardInputs, RewardTable, StageSchedule
 from .rise_starts import RiseStateBank, pack, state_dim, state_mirror, unpack
@@ -151,6 +151,7 @@ class FallRecoveryTask:
         if cfg.single_stage is None:
             self.schedule.stage = cfg.initial_stage     # continuing a staged run from its weights
         self.curriculum = ForceCurriculum(cfg.curriculum) if cfg.assist == "curriculum" else None
+        self.assist_lift = cfg.assist == "guidance" and cfg.force.form == "lift"
         self.iteration = 0
         self.adaptive = AdaptiveScale(cfg.force) if cfg.force.schedule == "adaptive" else None
         # assist_per_pose: one AdaptiveScale per pose (POSES order); `adaptive` then stays unused
@@ -470,8 +471,12 @@ class FallRecoveryTask:
         else:
             h_cmd = self.schedule.heights[-1] if c.force_target == "final" else self.schedule.h_cmd
             scale = self.episode_force_scale(np.arange(n))
-            f, t = assist_wrench(self.height, np.full(n, h_cmd), self.state.base_quat, self.iteration, c.force,
-                                 scale=scale)
+            if c.force.form == "lift":   # reduced gravity; reported as its total at the base
+                f, t = np.zeros((n, 3)), np.zeros((n, 3))
+                f[:, 2] = lift_fraction(n, self.iteration, c.force, scale=scale) * self.weight
+            else:
+                f, t = assist_wrench(self.height, np.full(n, h_cmd), self.state.base_quat, self.iteration, c.force,
+                                     scale=scale)
         off = (self.t < self.unactuated_steps) | ~self.assist_on
         f[off] = 0.0
         t[off] = 0.0
@@ -493,7 +498,10 @@ class FallRecoveryTask:
             targets = self.q0 + self.scale * a
         wheel_v = self.scale[self.wheel_idx] * a[:, self.wheel_idx]
         self.force, self.torque = self._assist()
-        self.backend.step(targets, wheel_v, (self.force, self.torque), substeps=DECIMATION)
+        if self.assist_lift:     # the help acts on every body, not as the base wrench
+            self.backend.step(targets, wheel_v, None, substeps=DECIMATION, lift=self.force[:, 2] / self.weight)
+        else:
+            self.backend.step(targets, wheel_v, (self.force, self.torque), substeps=DECIMATION)
         self.state = s = self.backend.state()
         self._refresh_derived()
         self.t += 1

@@ -42,6 +42,8 @@ class TrainOptions:
     adapt_stall_factor: float = 0.5       # ... s <- s x this, and a ceiling (ForceGuidanceConfig.adapt_stall)
     adapt_stall_ceiling: bool = True      # ... the stepped s as a ceiling on what the band may give back
     force_withdraw: str = "scale"         # what s withdraws: "scale" (Eq. 4) or "height" (ForceGuidanceConfig)
+    assist_form: str = "wrench"           # the help: Eq. 4's base "wrench" or a "lift" (reduced gravity)
+    lift_max: float = 0.8                 # ... the fraction of the weight the lift cancels at s = 1
     initial_stage: int = 0
     episode_s: float | None = None        # training episode length (the lying-idle limit stays 10 s)
     pose_curriculum: bool = False
@@ -84,6 +86,7 @@ def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
                                 schedule=o.force_schedule, adapt_start=o.force_scale_start,
                                 adapt_low=o.adapt_band[0], adapt_high=o.adapt_band[1],
                                 adapt_statistic=o.adapt_statistic, withdraw=o.force_withdraw,
+                                form=o.assist_form, lift_max=o.lift_max,
                                 adapt_stall=o.adapt_stall, adapt_stall_factor=o.adapt_stall_factor,
                                 adapt_stall_ceiling=o.adapt_stall_ceiling)
     from .force import ForceCurriculumConfig

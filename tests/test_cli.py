@@ -41,6 +41,10 @@ def cli(*args, timeout=300):
     (["train", "--episode-success", "final"],
      "unknown episode-success 'final'; valid choices: end_height, rose_and_held"),
     (["train", "--eval-terrain", "lava"], "unknown terrain 'lava'; valid choices: flat"),
+    (["train", "--assist-form", "gravity"], "unknown assist-form 'gravity'; valid choices: wrench, lift"),
+    (["train", "--lift-max", "1.5"], "lift-max 1.5 out of range"),
+    (["train", "--assist-form", "lift", "--force-withdraw", "height", "--iterations", "1"],
+     "form 'lift' takes withdraw 'scale'"),
     (["train", "--reset-std", "0.3", "--iterations", "1"], "needs init_from"),
     (["train", "--reset-std", "0.3", "--resume", "--out", "{tmp}"], "does not apply to a resume"),
     (["eval", "--checkpoint", "x.pt", "--episodes", "-3"], "out of range"),
@@ -107,8 +111,9 @@ def test_train_flags_map_onto_train_options():
     flat, _ = configs_for(baselines.get("ftsr"), "wheeled_biped", "mujoco", "flat", 8, 10, 0, train_options(
         parser.parse_args(["train", "--rise-starts", "0.25", "--rise-start-capacity", "800",
                            "--rise-start-draw", "frontier", "--rise-start-mirror",
-                           "--episode-success", "rose_and_held"])))
+                           "--episode-success", "rose_and_held", "--assist-form", "lift", "--lift-max", "0.6"])))
     assert (flat.rise_starts, flat.rise_start_capacity, flat.rise_start_draw) == (0.25, 800, "frontier")
     assert flat.rise_start_mirror and flat.episode_success == "rose_and_held"
     assert task.episode_success == "end_height"   # the default: every documented run's rule
+    assert (flat.force.form, flat.force.lift_max) == ("lift", 0.6) and task.force.form == "wrench"
     assert (task.force.adapt_stall, task.force.adapt_stall_factor, task.force.adapt_stall_ceiling) == (150, 0.4, False)
