@@ -22,8 +22,9 @@ Observation groups (wheeled biped sizes; J joints, L leg joints, F feet):
 | +4     | base quaternion (w, x, y, z)                    | 1      | -     |
 | +3     | base linear velocity, world                     | 1      | m/s   |
 | +3     | base angular velocity, body                     | 0.25   | rad/s |
-| +3     | applied assist force / F_max                    | 1      | -     |
-| +3     | applied assist torque / T_max                   | 1      | -     |
+| +3     | applied assist force / F_max (form "lift": its  | 1      | -     |
+|        | total, s L m g e_z, nominal mass)               |        |       |
+| +3     | applied assist torque / T_max (0 for "lift")    | 1      | -     |
 
 `s_t` critic state (191 = 187 + 1 + 3): base z minus the ground height at 17 x 11 points
 (x in [-0.8, 0.8], y in [-0.5, 0.5], 0.1 m, base-yaw frame; clipped to [-1, 1.5] m), base
@@ -56,6 +57,8 @@ Training-only options (`TaskConfig`; the evaluation protocol switches them all o
 | episode_success  | when a finished episode counts as a success for the training statistics: |
 |                  | "end_height" (base above h_succ at its end) or "rose_and_held" (the      |
 |                  | evaluation's rule: rose above h_succ, never below h_fall afterwards)     |
+| force.form       | "wrench" (Eq. 4 at the base) or "lift": reduced gravity, s lift_max of   |
+|                  | every body's weight cancelled at its CoM (force.py)                      |
 | initial_stage    | stage the reward schedule starts in (continuing a staged run)            |
 """
 from __future__ import annotations
