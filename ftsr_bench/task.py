@@ -572,8 +572,10 @@ class FallRecoveryTask:
             info["final_assist_scale"] = self.episode_force_scale(done_ids)
             info["final_first_episode"] = self.in_first_episode[done_ids].copy()
             rise = info["final_rise_start"] = self.rise_start[done_ids].copy()
+            # by TaskConfig.episode_success's rule: the statistics here and the learner's
+            # choice of episodes to imitate read the same successes
+            ok = info["final_success"] = self.episode_succeeded(done_ids, info["final_height"])
             if not c.standing_reset:
-                ok = self.episode_succeeded(done_ids, info["final_height"])
                 if np.any(~rise):   # the pose curriculum and the statistics are of rises from lying
                     self._track_poses(done_ids[~rise], ok[~rise])
                 helped = self.assist_on[done_ids]   # episodes that had assistance (never a rise start)

@@ -46,20 +46,22 @@ def test_only_unassisted_successes_are_kept_from_the_unactuated_window_to_the_ta
     for t in range(L):
         obs = {k: torch.full((a.num_envs, d), float(t)) for k, d in a.dims.items()}
         a.traces.record(obs, torch.full((a.num_envs, a.action_dim), float(t)), rise[t].expand(a.num_envs))
-    info = {"final_height": np.array([0.7, 0.7, 0.2, 0.7]), "final_assist_scale": np.array([0.0, 0.3, 0.0, 0.0]),
-            "final_first_episode": np.array([False, False, False, True])}
-    a._on_episode_end(info, np.array([0, 1, 2, 3]))
-    # env 0 only: env 1 had help, env 2 ended lying, env 3 was a staggered first episode
+    info = {"final_height": np.array([0.7, 0.7, 0.2, 0.7, 0.7]), "final_assist_scale": np.array([0.0, 0.3, 0.0, 0.0, 0.0]),
+            "final_first_episode": np.array([False, False, False, True, False]),
+            "final_success": np.array([True, True, False, True, False])}
+    a._on_episode_end(info, np.array([0, 1, 2, 3, 4]))
+    # env 0 only: env 1 had help, env 2 ended lying, env 3 was a staggered first episode, env 4
+    # ended up but was no success by the task's rule (with rose_and_held: it fell in between)
     assert a.replay.episodes == 1 and len(a.replay) == cross + 1 + 3 - u
     assert torch.equal(a.replay.actions[:len(a.replay), 0], torch.arange(u, cross + 4, dtype=torch.float32))
-    assert torch.equal(a.traces.length[:4], torch.zeros(4, dtype=torch.long))
-    assert int(a.traces.length[4]) == L
+    assert torch.equal(a.traces.length[:5], torch.zeros(5, dtype=torch.long))
+    assert int(a.traces.length[5]) == L
     # help at or below the max scale counts
     env, c = _learner(imitation_max_scale=0.3)
     for t in range(L):
         c.traces.record({k: torch.zeros(c.num_envs, d) for k, d in c.dims.items()},
                         torch.zeros(c.num_envs, c.action_dim), rise[t].expand(c.num_envs))
-    c._on_episode_end(info, np.array([0, 1, 2, 3]))
+    c._on_episode_end(info, np.array([0, 1, 2, 3, 4]))
     assert c.replay.episodes == 2
 
 
@@ -103,7 +105,7 @@ def test_per_pose_replay_keeps_each_poses_rises_apart_and_draws_them_equally():
     for t in range(60):
         c.traces.record({k: torch.zeros(c.num_envs, d) for k, d in c.dims.items()},
                         torch.zeros(c.num_envs, c.action_dim), rise[t].expand(c.num_envs))
-    info = {"final_height": np.full(3, 0.7), "final_assist_scale": np.zeros(3),
+    info = {"final_height": np.full(3, 0.7), "final_assist_scale": np.zeros(3), "final_success": np.ones(3, bool),
             "final_first_episode": np.zeros(3, dtype=bool), "final_pose": np.array([1, 1, 3])}
     c._on_episode_end(info, np.array([0, 1, 2]))
     assert [p.episodes for p in c.replay.parts] == [0, 2, 0, 1]

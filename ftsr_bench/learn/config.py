@@ -72,7 +72,7 @@ class PPOConfig:
     reward_groups: tuple[str, ...] = () # HoST: one critic per reward group
     group_weights: tuple[float, ...] = ()
     # self-imitation (learn/imitation.py): c_I of L_imit, added to every PPO minibatch; 0 = off.
-    # Kept are the training episodes that ended above the success height with a help level
+    # Kept are the training episodes that succeeded (TaskConfig.episode_success's rule) with a help level
     # (the episode's s_ep at its end) of at most imitation_max_scale, minus the unactuated window,
     # up to imitation_tail steps after first reaching the success height
     imitation_coef: float = 0.0

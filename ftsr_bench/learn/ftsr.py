@@ -100,7 +100,7 @@ class TaskPPO(PPO):
         if self.traces is not None:
             # episodes begun part-way up a recorded rise (TaskConfig.rise_starts) are not rises from lying
             rise = info.get("final_rise_start", np.zeros(len(ids), dtype=bool))
-            keep = ((info["final_height"] > self.task.spec.success_height)
+            keep = (info["final_success"]     # the task's rule (TaskConfig.episode_success)
                     & (info["final_assist_scale"] <= self.cfg.imitation_max_scale + 1e-9)
                     & ~info["final_first_episode"] & ~rise)
             poses = info.get("final_pose", np.zeros(len(ids), dtype=np.int64))

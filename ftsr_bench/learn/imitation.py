@@ -6,7 +6,7 @@ and the actor is pulled toward the actions it took in them.
 
 the mean part of -log pi(a | o) over D, the replayed samples. SIL weights each sample by
 max(R - V(s), 0); here the weight is 1 for every sample of a kept episode and 0 otherwise,
-the episode's success (end height above the success height) standing in for R > V. Why:
+the episode's success (TaskConfig.episode_success's rule) standing in for R > V. Why:
 unassisted rises appear in training rollouts once in tens of iterations (~1 % of the
 unassisted episodes near the help's floor), and PPO's one-pass use of them did not keep
 what was found (docs/sixty_minute_attempts.md: 13 % unassisted at 32 minutes, 0 % three minutes later).
