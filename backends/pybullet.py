@@ -42,7 +42,6 @@ GRAVITY = 9.81     # m/s^2, the worlds' gravity (the lift's weights use it too)
 
 
 # -- quaternion helpers (w, x, y, z) -------------------------------------------------------
-
 def _cross(a, b):
     """a x b over the last axis; np.cross costs ~16 us a call on small arrays, this ~3 us."""
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]

@@ -16,9 +16,11 @@ Costs per step (the constrained-RL signals): C1 = |F| / F_max, C2 = |T| / T_max.
 Variant (`ForceGuidanceConfig.form = "lift"`, an experiment): reduced gravity instead of the base
 wrench. Every robot body gets an upward force s L m_b g at its CoM (L = `lift_max`), so the robot
 moves as under gravity (1 - s L) g: no height gate, no righting torque, nothing that hoists the
-trunk alone. The motion it makes easier is the unassisted one, slowed; Eq. 4's lift lets a policy
-hang its trunk on the help, which no unassisted rise can do. For the observation and C1 the help
-is reported as its total, F = s L m g e_z at the base (T = 0).
+trunk alone. Aimed at Eq. 4's failure mode (a policy hangs its trunk on the lift, which no
+unassisted rise can do); measured, it is not an easier version of this rise: with it no
+training episode got up, and the shipped policy gets up less the lighter it is
+(docs/sixty_minute_attempts.md). For the observation and C1 the help is reported as its total,
+F = s L m g e_z at the base (T = 0).
 
 Variant (`ForceGuidanceConfig.withdraw = "height"`, an experiment): s moves the reach instead of
 the size, F = k(h; h_floor + s (h_cmd - h_floor)) F_max e_z (and T alike), so the top of the rise

@@ -474,7 +474,7 @@ class FallRecoveryTask:
         else:
             h_cmd = self.schedule.heights[-1] if c.force_target == "final" else self.schedule.h_cmd
             scale = self.episode_force_scale(np.arange(n))
-            if c.force.form == "lift":   # reduced gravity; reported as its total at the base
+            if self.assist_lift:   # reduced gravity; reported as its total at the base
                 f, t = np.zeros((n, 3)), np.zeros((n, 3))
                 f[:, 2] = lift_fraction(n, self.iteration, c.force, scale=scale) * self.weight
             else:
