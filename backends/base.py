@@ -59,8 +59,7 @@ def check_step_args(n, spec, joint_targets, wheel_velocity_targets, wrench, lift
             raise ValueError(f"lift shape {lift.shape}, expected {(n,)}")
         if not np.all((lift >= 0) & (lift <= 1)):
             raise ValueError(f"lift fractions must be in [0, 1], got {lift.min()} .. {lift.max()}")
-        return jt, wv, wrench, lift
-    return jt, wv, wrench, None
+    return jt, wv, wrench, lift
 
 
 def restitution_to_dampratio(e):

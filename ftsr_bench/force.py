@@ -216,11 +216,10 @@ def assist_wrench(height, h_cmd, quat, iteration, cfg: ForceGuidanceConfig, scal
     return force, torque
 
 
-def lift_fraction(n, iteration, cfg: ForceGuidanceConfig, scale=None):
-    """form "lift": the fraction of each body's weight cancelled, s * lift_max, (n,). `scale` as
-    in `assist_wrench` (a number or one per env)."""
-    s = time_factor(iteration, cfg.t_tag) if scale is None else np.asarray(scale, dtype=np.float64)
-    return np.broadcast_to(s * cfg.lift_max, (n,)).astype(np.float64)
+def lift_fraction(scale, cfg: ForceGuidanceConfig):
+    """form "lift": the fraction of each body's weight cancelled, s * lift_max, for each env's
+    time factor `scale` (N,) (the task's `episode_force_scale`: schedule, spread and dropout)."""
+    return np.asarray(scale, dtype=np.float64) * cfg.lift_max
 
 
 def assist_costs(force, torque, cfg: ForceGuidanceConfig):

@@ -476,7 +476,7 @@ class FallRecoveryTask:
             scale = self.episode_force_scale(np.arange(n))
             if self.assist_lift:   # reduced gravity; reported as its total at the base
                 f, t = np.zeros((n, 3)), np.zeros((n, 3))
-                f[:, 2] = lift_fraction(n, self.iteration, c.force, scale=scale) * self.weight
+                f[:, 2] = lift_fraction(scale, c.force) * self.weight
             else:
                 f, t = assist_wrench(self.height, np.full(n, h_cmd), self.state.base_quat, self.iteration, c.force,
                                      scale=scale)
