@@ -13,6 +13,7 @@ import os
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import robots
 from ftsr_bench.evaluate import evaluate, policy_from_checkpoint
+from ftsr_bench.force import ASSIST_FORMS
 
 p = argparse.ArgumentParser(prog="assisted_eval.py")
 p.add_argument("checkpoint")
@@ -20,7 +21,7 @@ p.add_argument("scales", nargs="*", type=float, default=[1.0, 0.6, 0.4, 0.2, 0.0
 p.add_argument("--teacher", action="store_true")
 p.add_argument("--no-droop", action="store_true")
 p.add_argument("--effort-scale", type=float, default=1.0)
-p.add_argument("--assist-form", choices=("wrench", "lift"), default=None)
+p.add_argument("--assist-form", choices=ASSIST_FORMS, default=None)
 p.add_argument("--lift-max", type=float, default=None)
 args = p.parse_args()
 ac, cfg, _, _ = policy_from_checkpoint(args.checkpoint)
