@@ -135,6 +135,9 @@ def build_parser():
                         "stratified (every start-height bin alike)")
     t.add_argument("--rise-start-mirror", action="store_true",
                    help="each recorded rise also enters the bank as its mirror image (left <-> right)")
+    t.add_argument("--rise-start-help-share", type=_range("rise-start-help-share", 0.01, 1.0, float), default=1.0,
+                   metavar="Q", help="only the rises of unassisted episodes and of the lowest-help share Q of "
+                                     "--assist-spread enter the bank (default 1: every rise)")
     t.add_argument("--episode-success", type=_choice("episode-success", EPISODE_SUCCESS_RULES),
                    default="end_height",
                    help="when a training episode counts as a success (the episode_success band, the pose "

@@ -117,6 +117,11 @@ class TaskConfig:
     rise_start_draw: str = "uniform"
     # each committed rise also enters the bank as its mirror image (y -> -y, pose left <-> right)
     rise_start_mirror: bool = False
+    # which rises enter the bank: those of the episodes in this lowest-help share of the assist
+    # spread (v >= 1 - share, i.e. s_ep <= s - (1 - share) spread) and of unassisted episodes;
+    # 1 = every rise. A state part-way up a strongly lifted rise carries momentum the lift gave
+    # it, which an unassisted rise start cannot keep (needs assist_spread > 0 when below 1)
+    rise_start_help_share: float = 1.0
     # when a finished training episode counts as a success, for every training-side episode
     # statistic (the episode_success band, the pose curriculum, the rise starts' outcomes, the
     # logged assisted/unassisted success): "end_height" = base above h_succ at the episode's end;
@@ -177,6 +182,10 @@ class TaskConfig:
             bad("rise_starts", self.rise_starts, "0..1")
         if self.rise_starts > 0 and self.terrain != "flat":
             bad("terrain", self.terrain, "flat (rise_starts > 0 stores states relative to a flat spawn point)")
+        if not 0.0 < self.rise_start_help_share <= 1.0:
+            bad("rise_start_help_share", self.rise_start_help_share, "0 < share <= 1")
+        if self.rise_starts > 0 and self.rise_start_help_share < 1.0 and self.assist_spread <= 0:
+            bad("rise_start_help_share", self.rise_start_help_share, "1, or below 1 with assist_spread > 0")
         if self.rise_start_draw not in RISE_START_DRAWS:
             bad("rise_start_draw", self.rise_start_draw, ", ".join(RISE_START_DRAWS))
         if self.episode_success not in EPISODE_SUCCESS_RULES:

@@ -28,6 +28,12 @@ How a state is drawn (`TaskConfig.rise_start_draw`):
 
 Every draw keeps the per-bin outcomes, so the logs show success by start height either way.
 
+Which rises are banked: every rise by default. With `TaskConfig.rise_start_help_share` q < 1
+only the rises of unassisted episodes and of the assisted episodes in the lowest-help share q of
+the assist spread (v >= 1 - q, s_ep <= s - (1 - q) spread) enter; the task decides, the bank
+takes what it is given. A state part-way up a strongly lifted rise moves with momentum the lift
+gave it, which an unassisted start from it cannot keep.
+
 With `TaskConfig.rise_start_mirror` each committed rise also enters as its mirror image
 (`state_mirror`): a rise from the right side is a rise from the left, so a pose the policy
 seldom gets up from still has states along its mirror pose's successful rises.

@@ -51,6 +51,8 @@ Training-only options (`TaskConfig`; the evaluation protocol switches them all o
 | rise_starts      | fraction of resets from a state recorded part-way up an earlier rise,     |
 |                  | unassisted, actuated at once, outside the rise statistics (rise_starts.py)|
 | rise_start_mirror| each committed rise also enters the bank as its mirror image (y -> -y)   |
+| rise_start_help_share | q: only rises of unassisted episodes and of the lowest-help q of the |
+|                  | spread (v >= 1 - q) enter the bank                                       |
 | rise_start_draw  | "uniform" over the bank, "frontier": start heights got up from about     |
 |                  | half the time drawn most (a reverse curriculum), or "stratified": every  |
 |                  | start-height bin alike (rise_starts.py)                                  |
@@ -374,7 +376,10 @@ class FallRecoveryTask:
         live = ok_state & ~self.rise_start & ~self._rise_reached & (self.t > self.unactuated_steps)
         up = np.flatnonzero(live & (self.height > sp.success_height))
         if len(up):
-            bank.commit(up, self.pose_idx[up], self._rise_mirror)
+            # rise_start_help_share: a strongly lifted rise is reached but not banked
+            q = self.cfg.rise_start_help_share
+            low_help = up[~self.assist_on[up] | (self.assist_offset[up] >= 1.0 - q)] if q < 1.0 else up
+            bank.commit(low_help, self.pose_idx[low_help], self._rise_mirror)
             self._rise_reached[up] = True
         rec = np.flatnonzero(live & (self.height <= sp.success_height)
                              & ((self.t - self.unactuated_steps) % RISE_RECORD_EVERY == 1))

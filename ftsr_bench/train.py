@@ -56,6 +56,7 @@ class TrainOptions:
     rise_start_capacity: int = 5000       # states the rise bank keeps (TaskConfig.rise_start_capacity)
     rise_start_draw: str = "uniform"      # how a rise start's state is drawn (TaskConfig.rise_start_draw)
     rise_start_mirror: bool = False       # mirrored rises in the bank too (TaskConfig.rise_start_mirror)
+    rise_start_help_share: float = 1.0    # banked rises: the spread's lowest-help share (TaskConfig.rise_start_help_share)
     episode_success: str = "end_height"   # training's episode success rule (TaskConfig.episode_success)
     friction_combine: str = "average"     # DR contact friction rule (TaskConfig.friction_combine)
     restitution_combine: str = "average"  # DR contact restitution rule (TaskConfig.restitution_combine)
@@ -99,6 +100,7 @@ def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
                    assist_motor_speed=o.assist_motor_speed, assist_observed=o.assist_observed,
                    rise_starts=o.rise_starts, rise_start_capacity=o.rise_start_capacity,
                    rise_start_draw=o.rise_start_draw, rise_start_mirror=o.rise_start_mirror,
+                   rise_start_help_share=o.rise_start_help_share,
                    episode_success=o.episode_success,
                    friction_combine=o.friction_combine, restitution_combine=o.restitution_combine)
     if o.episode_s is not None:   # shorter episodes: more resets, i.e. more get-up attempts per step

@@ -177,6 +177,41 @@ def test_rises_fill_the_bank_and_rise_starts_are_unassisted_and_kept_apart():
     assert eval_config(cfg, "mujoco", "flat", 8, 0).rise_starts == 0.0
 
 
+def test_help_share_banks_only_the_rises_of_the_lowest_help_episodes():
+    # rise_start_help_share 0.5 with a spread of 0.2 at s = 1: s_ep in [0.8, 1] (320-400 N,
+    # every one lifts a robot doing nothing above the success height); only the rises of the
+    # episodes with v >= 0.5 (s_ep <= 0.9) enter the bank, the others are reached, not banked
+    cfg = TaskConfig(num_envs=32, seed=5, episode_s=4, rise_starts=0.2, assist_spread=0.2,
+                     rise_start_help_share=0.5)
+    task = FallRecoveryTask(cfg)
+    bank, committed = task.rise_bank, []
+    commit = bank.commit
+
+    def spy(ids, poses, mirror=None):
+        committed.append(task.assist_offset[np.asarray(ids, dtype=np.int64)].copy())
+        return commit(ids, poses, mirror)
+
+    bank.commit = spy
+    reached = []
+    for _ in range(400):
+        before = task._rise_reached.copy()
+        task.step(np.zeros((32, task.J)))
+        new = task._rise_reached & ~before
+        reached.append(task.assist_offset[new])
+    banked, reached = np.concatenate(committed), np.concatenate(reached)
+    assert len(reached) >= 40 and (reached < 0.5).sum() >= 10   # high-help rises happened
+    assert len(banked) == (reached >= 0.5).sum() > 0 and banked.min() >= 0.5
+    assert bank.rises == len(banked) and bank.size > 0
+    # the evaluation protocol (no spread, no rise starts) takes such a training config
+    ev = eval_config(cfg, "mujoco", "flat", 8, 0)
+    assert ev.assist_spread == 0.0 and ev.rise_start_help_share == 1.0
+    # refused without a spread to rank the episodes by, and outside (0, 1], naming the value
+    with pytest.raises(ValueError, match="rise_start_help_share.*assist_spread"):
+        TaskConfig(rise_starts=0.3, rise_start_help_share=0.5)
+    with pytest.raises(ValueError, match="rise_start_help_share"):
+        TaskConfig(rise_starts=0.3, assist_spread=0.3, rise_start_help_share=0.0)
+
+
 def test_rise_start_episodes_stay_out_of_the_pose_and_unassisted_statistics():
     task = FallRecoveryTask(TaskConfig(num_envs=8, seed=1, episode_s=2, rise_starts=1.0, assist="none"))
     dim = state_dim(task.J)
