@@ -31,8 +31,11 @@ Every draw keeps the per-bin outcomes, so the logs show success by start height 
 Which rises are banked: every rise by default. With `TaskConfig.rise_start_help_share` q < 1
 only the rises of unassisted episodes and of the assisted episodes in the lowest-help share q of
 the assist spread (v >= 1 - q, s_ep <= s - (1 - q) spread) enter; the task decides, the bank
-takes what it is given. A state part-way up a strongly lifted rise moves with momentum the lift
-gave it, which an unassisted start from it cannot keep.
+takes what it is given. The hypothesis: a state part-way up a strongly lifted rise moves with
+momentum the lift gave it, which an unassisted start from it cannot keep. Measured on seed 13
+(docs/sixty_minute_attempts.md) it does not hold: the shipped policy gets up from 61 % of that
+run's bank, 71 % of its states below 0.2 m, and q = 0.5 learned the rise starts more slowly
+than q = 1. So an experiment, off by default.
 
 With `TaskConfig.rise_start_mirror` each committed rise also enters as its mirror image
 (`state_mirror`): a rise from the right side is a rise from the left, so a pose the policy
