@@ -119,10 +119,8 @@ class TaskConfig:
     rise_start_mirror: bool = False
     # which rises enter the bank: those of the episodes in this lowest-help share of the assist
     # spread (v >= 1 - share, i.e. s_ep <= s - (1 - share) spread) and of unassisted episodes;
-    # 1 = every rise (needs assist_spread > 0 when below 1). The hypothesis was that a state
-    # part-way up a strongly lifted rise carries momentum an unassisted start cannot keep;
-    # measured, it does not hold (the shipped policy rises from 61 % of a failing seed's bank)
-    # and 0.5 did not help (docs/sixty_minute_attempts.md), so an experiment
+    # 1 = every rise (needs assist_spread > 0 when below 1). An experiment whose premise was
+    # measured not to hold (rise_starts.py's docstring has the figures)
     rise_start_help_share: float = 1.0
     # when a finished training episode counts as a success, for every training-side episode
     # statistic (the episode_success band, the pose curriculum, the rise starts' outcomes, the
