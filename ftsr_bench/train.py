@@ -66,6 +66,8 @@ class TrainOptions:
     learning_rate: float | None = None    # initial value; the adaptive-KL rule moves it
     desired_kl: float | None = None       # the adaptive-KL rule's target (PPOConfig.desired_kl)
     max_std: float | None = None          # cap on the policy std (PPOConfig.max_std)
+    ppo_epochs: int | None = None         # PPO passes over each rollout (PPOConfig.epochs)
+    student_epochs: int | None = None     # E_s regression passes after each update (PPOConfig.student_epochs)
     symmetry: str = "none"                # "augment": the mirror loss and mirrored regressions (PPOConfig.symmetry)
     symmetry_coef: float = 1.0            # weight of the mirror loss (PPOConfig.symmetry_coef)
     self_imitation: float = 0.0           # c_I of the self-imitation loss (PPOConfig.imitation_coef; 0 = off)
@@ -121,6 +123,10 @@ def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
         ppo_kw.update(desired_kl=o.desired_kl)
     if o.max_std is not None:
         ppo_kw.update(max_std=o.max_std)
+    if o.ppo_epochs is not None:
+        ppo_kw.update(epochs=o.ppo_epochs)
+    if o.student_epochs is not None:
+        ppo_kw.update(student_epochs=o.student_epochs)
     ppo_kw.update(symmetry=o.symmetry, symmetry_coef=o.symmetry_coef)
     ppo_kw.update(imitation_coef=o.self_imitation, imitation_max_scale=o.self_imitation_max_scale,
                   imitation_per_pose=o.self_imitation_per_pose, imitation_pose_draw=o.self_imitation_pose_draw)

@@ -24,6 +24,7 @@ def cli(*args, timeout=300):
     (["train", "--entropy-coef", "-0.1"], "out of range"),
     (["train", "--desired-kl", "0"], "desired-kl 0.0 out of range"),
     (["train", "--eval-every", "-5"], "eval-every -5 out of range"),
+    (["train", "--ppo-epochs", "0"], "ppo-epochs 0 out of range; valid: 1..50"),
     (["train", "--self-imitation", "-1"], "self-imitation -1.0 out of range"),
     (["train", "--assist-per-pose", "--iterations", "1"], "assist_per_pose True is not valid"),
     (["train", "--self-imitation-pose-draw", "pose"], "valid choices: equal, size"),
@@ -93,6 +94,7 @@ def test_train_flags_map_onto_train_options():
                               "--assist-dropout", "0.3", "--adapt-band", "0.5,0.7", "--episode-s", "6",
                               "--assist-spread", "0.9", "--force-withdraw", "height",
                               "--assist-motor-speed", "3", "--max-std", "0.35",
+                              "--ppo-epochs", "3", "--student-epochs", "2",
                               "--self-imitation", "0.5", "--self-imitation-max-scale", "0.05",
                               "--self-imitation-per-pose", "--self-imitation-pose-draw", "size",
                               "--assist-per-pose", "--force-schedule", "adaptive",
@@ -102,6 +104,7 @@ def test_train_flags_map_onto_train_options():
     task, ppo = configs_for(baselines.get("ftsr"), "wheeled_biped", "mujoco", "mixed", 8, 10, 0,
                             train_options(args))
     assert (ppo.entropy_coef, ppo.learning_rate, ppo.desired_kl, ppo.max_std) == (0.002, 1e-4, 0.02, 0.35)
+    assert (ppo.epochs, ppo.student_epochs) == (3, 2)
     assert (ppo.imitation_coef, ppo.imitation_max_scale, ppo.imitation_per_pose) == (0.5, 0.05, True)
     assert ppo.imitation_pose_draw == "size"
     assert (ppo.symmetry, ppo.symmetry_coef) == ("augment", 0.5)

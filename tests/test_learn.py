@@ -177,6 +177,21 @@ def test_max_std_projects_the_std_after_each_step_and_none_leaves_it():
         PPOConfig(max_std=0.01)
 
 
+def test_epochs_set_the_optimizer_steps_of_one_update():
+    """PPOConfig.epochs x minibatches Adam steps on the RL parameters per update and
+    student_epochs x minibatches on the student encoder (`--ppo-epochs`, `--student-epochs`)."""
+    for epochs, student_epochs in ((5, 5), (2, 3)):
+        env, a = _small_learner(epochs=epochs, student_epochs=student_epochs)
+        b = a.collect()
+        a.compute_advantages(b)
+        a.update(b)
+        steps = {int(st["step"]) for st in a.optimizer.state.values()}
+        student_steps = {int(st["step"]) for st in a.student_optimizer.state.values()}
+        assert steps == {epochs * a.cfg.minibatches}, (epochs, steps)
+        assert student_steps == {student_epochs * a.cfg.minibatches}, (student_epochs, student_steps)
+        env.close()
+
+
 def test_stall_step_lowers_the_help_and_resets_the_optimizers():
     """With adapt_stall the schedule steps s down after that many updates without a new low and
     the learner forgets both optimizers' moments at once; the next update fills them again."""
