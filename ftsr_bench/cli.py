@@ -174,8 +174,8 @@ def build_parser():
     t.add_argument("--max-std", type=_range("max-std", 0.05, 7.0, float), default=None,
                    help="cap on the policy std (log std projected after every optimizer step; default none)")
     t.add_argument("--ppo-epochs", type=_range("ppo-epochs", 1, 50), default=None,
-                   help="PPO passes over each rollout, each in 4 minibatches (default 5, rsl_rl's); the "
-                        "adaptive-KL rule raises the learning rate where fewer passes move the policy less")
+                   help="PPO passes over each rollout, each in 4 minibatches (default 5, rsl_rl's; 3 measured no "
+                        "faster per minute in training, docs/sixty_minute_attempts.md)")
     t.add_argument("--student-epochs", type=_range("student-epochs", 1, 50), default=None,
                    help="passes of the student encoder's regression after each update (default 5)")
     t.add_argument("--symmetry", type=_choice("symmetry", SYMMETRIES), default="none",
