@@ -115,18 +115,10 @@ def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
     ppo_kw = dict(network=o.network, device=o.device, init_std=0.5, shared_critic=o.network == "cpu",
                   update_precision=o.update_precision, compile_update=o.compile_update)
     ppo_kw.update(method.learner)
-    if o.entropy_coef is not None:
-        ppo_kw.update(entropy_coef=o.entropy_coef)
-    if o.learning_rate is not None:
-        ppo_kw.update(learning_rate=o.learning_rate)
-    if o.desired_kl is not None:
-        ppo_kw.update(desired_kl=o.desired_kl)
-    if o.max_std is not None:
-        ppo_kw.update(max_std=o.max_std)
-    if o.ppo_epochs is not None:
-        ppo_kw.update(epochs=o.ppo_epochs)
-    if o.student_epochs is not None:
-        ppo_kw.update(student_epochs=o.student_epochs)
+    # the options that override the preset only where given (None: the preset's value)
+    overrides = {"entropy_coef": o.entropy_coef, "learning_rate": o.learning_rate, "desired_kl": o.desired_kl,
+                 "max_std": o.max_std, "epochs": o.ppo_epochs, "student_epochs": o.student_epochs}
+    ppo_kw.update({k: v for k, v in overrides.items() if v is not None})
     ppo_kw.update(symmetry=o.symmetry, symmetry_coef=o.symmetry_coef)
     ppo_kw.update(imitation_coef=o.self_imitation, imitation_max_scale=o.self_imitation_max_scale,
                   imitation_per_pose=o.self_imitation_per_pose, imitation_pose_draw=o.self_imitation_pose_draw)
