@@ -68,6 +68,7 @@ class TrainOptions:
     max_std: float | None = None          # cap on the policy std (PPOConfig.max_std)
     ppo_epochs: int | None = None         # PPO passes over each rollout (PPOConfig.epochs)
     student_epochs: int | None = None     # E_s regression passes after each update (PPOConfig.student_epochs)
+    critic_warmup: int = 0                # first iterations that fit the critics only (PPOConfig.critic_warmup)
     symmetry: str = "none"                # "augment": the mirror loss and mirrored regressions (PPOConfig.symmetry)
     symmetry_coef: float = 1.0            # weight of the mirror loss (PPOConfig.symmetry_coef)
     self_imitation: float = 0.0           # c_I of the self-imitation loss (PPOConfig.imitation_coef; 0 = off)
@@ -119,7 +120,7 @@ def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
     overrides = {"entropy_coef": o.entropy_coef, "learning_rate": o.learning_rate, "desired_kl": o.desired_kl,
                  "max_std": o.max_std, "epochs": o.ppo_epochs, "student_epochs": o.student_epochs}
     ppo_kw.update({k: v for k, v in overrides.items() if v is not None})
-    ppo_kw.update(symmetry=o.symmetry, symmetry_coef=o.symmetry_coef)
+    ppo_kw.update(symmetry=o.symmetry, symmetry_coef=o.symmetry_coef, critic_warmup=o.critic_warmup)
     ppo_kw.update(imitation_coef=o.self_imitation, imitation_max_scale=o.self_imitation_max_scale,
                   imitation_per_pose=o.self_imitation_per_pose, imitation_pose_draw=o.self_imitation_pose_draw)
     return TaskConfig(**task_kw), PPOConfig(**ppo_kw)

@@ -192,6 +192,39 @@ def test_epochs_set_the_optimizer_steps_of_one_update():
         env.close()
 
 
+def test_critic_warmup_fits_the_critics_and_holds_the_actor():
+    """PPOConfig.critic_warmup: for that many iterations the update steps the critics only (the
+    actor, its std and the learning rate as they were, no Adam state on the actor), and from
+    then on the actor learns; `--critic-warmup` maps to it."""
+    env, a = _small_learner(critic_warmup=2)
+    pol = a.policy
+    # the teacher encoder feeds the actor; the critics see its latent detached
+    actor_params = list(pol.actor.parameters()) + list(pol.teacher_encoder.parameters()) + [pol.log_std]
+    critic_params = list(pol.critic.parameters() if pol.shared_critic else pol.critics.parameters())
+    snap = lambda ps: [p.detach().clone() for p in ps]  # noqa: E731
+    lr0 = a.lr
+    for it in range(3):
+        actor0, critic0 = snap(actor_params), snap(critic_params)
+        stats = a.iterate()
+        actor_moved = any(not torch.equal(p0, p) for p0, p in zip(actor0, actor_params))
+        critic_moved = any(not torch.equal(p0, p) for p0, p in zip(critic0, critic_params))
+        assert critic_moved, it
+        if it < 2:
+            # (the KL is not 0: the observation normalizer moved during the collection)
+            assert not actor_moved and a.lr == lr0, (it, a.lr)
+            assert all(p not in a.optimizer.state for p in actor_params), it
+        else:
+            assert actor_moved and all(p in a.optimizer.state for p in actor_params), it
+    env.close()
+    from ftsr_bench.cli import build_parser, train_options
+    from ftsr_bench.train import configs_for
+    args = build_parser().parse_args(["train", "--critic-warmup", "20"])
+    _, ppo = configs_for(baselines.get("ftsr"), "wheeled_biped", "mujoco", "flat", 8, 10, 0, train_options(args))
+    assert ppo.critic_warmup == 20
+    with pytest.raises(ValueError, match="critic_warmup"):
+        PPOConfig(critic_warmup=-1)
+
+
 def test_stall_step_lowers_the_help_and_resets_the_optimizers():
     """With adapt_stall the schedule steps s down after that many updates without a new low and
     the learner forgets both optimizers' moments at once; the next update fills them again."""

@@ -50,6 +50,12 @@ class PPOConfig:
     desired_kl: float = 0.01
     lr_min: float = 1e-5
     lr_max: float = 1e-2
+    # iterations (from iteration 0) in which the update fits the critics only: no surrogate,
+    # entropy or auxiliary loss, the actor and its std unchanged, the learning rate held (the
+    # KL rule sees no policy change). For a warm start whose critics were fitted to another
+    # task's returns: the first update from the walking checkpoint otherwise moved the policy
+    # by a KL of ~2.5 on advantages from critics with a value loss of ~33
+    critic_warmup: int = 0
     # policy
     network: str = "cpu"
     shared_critic: bool = False         # one critic trunk with a value head per critic (CPU speed)
@@ -109,6 +115,7 @@ class PPOConfig:
               (self.epochs, self.minibatches), ">= 1")
         check(self.learning_rate > 0, "learning_rate", self.learning_rate, "> 0")
         check(self.desired_kl > 0, "desired_kl", self.desired_kl, "> 0")
+        check(self.critic_warmup >= 0, "critic_warmup", self.critic_warmup, ">= 0 (0 = off)")
         check(self.init_std > 0 and self.min_std > 0, "init_std/min_std", (self.init_std, self.min_std), "> 0")
         check(self.max_std is None or self.max_std >= self.min_std, "max_std", self.max_std,
               f"None or >= min_std ({self.min_std})")

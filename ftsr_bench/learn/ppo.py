@@ -260,6 +260,9 @@ class PPO:
         if prepared_m is not None:
             stats.update({"loss/mirror": 0.0, "loss/value_mirrored": 0.0})
         n_up = 0
+        # critic warm-up (PPOConfig.critic_warmup): the value losses only, so the actor, its
+        # std and its Adam moments stay as they are, and the KL rule holds the learning rate
+        critics_only = self.iteration < cfg.critic_warmup
         for _ in range(cfg.epochs):
             perm = torch.randperm(M, device=self.device)
             for i in range(cfg.minibatches):
@@ -270,21 +273,26 @@ class PPO:
                 surrogate, value_loss, entropy, kl = self._losses(
                     o, actions[idx], old_logp[idx], old_mean[idx], old_std[idx], adv[idx],
                     old_values[idx], returns[idx])
-                if cfg.adaptive_lr:   # kl carries no gradient (minibatch_losses)
+                if cfg.adaptive_lr and not critics_only:   # kl carries no gradient (minibatch_losses)
                     if kl > 2 * cfg.desired_kl:
                         self.lr = max(cfg.lr_min, self.lr / 1.5)
                     elif kl < cfg.desired_kl / 2:
                         self.lr = min(cfg.lr_max, self.lr * 1.5)
                     for g in self.optimizer.param_groups:
                         g["lr"] = self.lr
-                loss = surrogate + cfg.value_coef * value_loss - cfg.entropy_coef * entropy
+                if critics_only:
+                    loss = cfg.value_coef * value_loss
+                else:
+                    loss = surrogate + cfg.value_coef * value_loss - cfg.entropy_coef * entropy
                 if prepared_m is not None:
                     o_m = {k: v[idx] for k, v in prepared_m.items() if k != "history"}
                     mirror_loss, value_loss_m = self._mirror(o, o_m, old_values[idx], returns[idx])
-                    loss = loss + cfg.symmetry_coef * mirror_loss + cfg.value_coef * value_loss_m
+                    if not critics_only:
+                        loss = loss + cfg.symmetry_coef * mirror_loss
+                    loss = loss + cfg.value_coef * value_loss_m
                     stats["loss/mirror"] += mirror_loss.item()
                     stats["loss/value_mirrored"] += value_loss_m.item()
-                aux = self.auxiliary_loss()
+                aux = None if critics_only else self.auxiliary_loss()
                 if aux is not None:
                     loss = loss + aux
                     stats["loss/auxiliary"] = stats.get("loss/auxiliary", 0.0) + aux.item()
