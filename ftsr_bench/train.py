@@ -238,6 +238,11 @@ class PeriodicEval:
         return row
 
 
+# above this initial learning rate a warm start's first update is warned about (measured: 1e-3
+# gives a first-update KL of 2.45 from the walking checkpoint at std 0.3, 1e-4 gives 0.017)
+WARM_START_LR_WARN = 3e-4
+
+
 def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, resume: bool = False,
           init_from: str | None = None, checkpoint_every: int = 50, keep_every: int = 100,
           progress: bool = True, log=print, reset_std: float | None = None, eval_every: int = 0,
@@ -280,6 +285,10 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
             with torch.no_grad():
                 learner.policy.log_std.fill_(math.log(reset_std))
         log(f"initialized weights from {init_from}" + ("" if reset_std is None else f", policy std {reset_std}"))
+        if ppo_cfg.learning_rate > WARM_START_LR_WARN:
+            log(f"warning: initial learning rate {ppo_cfg.learning_rate:g} on a warm start: a fresh Adam's first "
+                f"steps moved such a policy by a KL of ~2.5 in the first update (walking start, std 0.3; ~280 "
+                f"for a trained policy at std 0.08); --learning-rate 1e-4 kept it at ~0.02 (README, \"Decisions\")")
     write_json(out / "config.json", {"method": method.name, "task": checkpoint._plain(task_cfg),
                                      "ppo": checkpoint._plain(ppo_cfg)})
     logger = Logger(out, resume, learner.iteration)

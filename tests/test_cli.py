@@ -46,6 +46,7 @@ def cli(*args, timeout=300):
     (["train", "--lift-max", "1.5"], "lift-max 1.5 out of range"),
     (["train", "--assist-form", "lift", "--force-withdraw", "height", "--iterations", "1"],
      "form 'lift' takes withdraw 'scale'"),
+    (["train", "--critic-warmup", "-1"], "critic-warmup -1 out of range; valid: 0..100000"),
     (["train", "--reset-std", "0.3", "--iterations", "1"], "needs init_from"),
     (["train", "--reset-std", "0.3", "--resume", "--out", "{tmp}"], "does not apply to a resume"),
     (["eval", "--checkpoint", "x.pt", "--episodes", "-3"], "out of range"),

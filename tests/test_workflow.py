@@ -306,3 +306,22 @@ def test_a_proprioception_only_method_starts_from_a_shipped_checkpoint(tmp_path)
     assert not learner.policy.ts and learner.num_costs == 0
     assert not [k for k in learner.warm_start_missing if k.startswith(("actor.", "critics.0."))], \
         learner.warm_start_missing
+
+
+def test_a_warm_start_at_the_default_learning_rate_is_warned_about(tmp_path):
+    """--init-from with the preset's initial learning rate (1e-3) logs the measured first-update
+    KL and the remedy; with --learning-rate 1e-4 no warning."""
+    import dataclasses
+    import baselines
+    from ftsr_bench.train import WARM_START_LR_WARN, configs_for, train
+    m = baselines.get("ftsr")
+    task_cfg, ppo_cfg = configs_for(m, "wheeled_biped", "mujoco", "flat", 8, 1, 0)
+    assert ppo_cfg.learning_rate > WARM_START_LR_WARN
+    for lr, warned in ((ppo_cfg.learning_rate, True), (1e-4, False)):
+        lines = []
+        train(m, task_cfg, dataclasses.replace(ppo_cfg, learning_rate=lr), 1, tmp_path / str(lr),
+              init_from="checkpoints/walk_pretrain_wheeled_biped.pt", progress=False, log=lines.append)
+        hits = [ln for ln in lines if ln.startswith("warning: initial learning rate")]
+        assert bool(hits) == warned, (lr, lines)
+        if warned:
+            assert f"{lr:g}" in hits[0] and "--learning-rate 1e-4" in hits[0]

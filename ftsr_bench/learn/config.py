@@ -51,10 +51,11 @@ class PPOConfig:
     lr_min: float = 1e-5
     lr_max: float = 1e-2
     # iterations (from iteration 0) in which the update fits the critics only: no surrogate,
-    # entropy or auxiliary loss, the actor and its std unchanged, the learning rate held (the
-    # KL rule sees no policy change). For a warm start whose critics were fitted to another
-    # task's returns: the first update from the walking checkpoint otherwise moved the policy
-    # by a KL of ~2.5 on advantages from critics with a value loss of ~33
+    # entropy or auxiliary loss, the actor and its std unchanged, the learning rate held (with
+    # the actor still the KL rule would raise it to lr_max). For a warm start whose critics were
+    # fitted to another task. Measured: it does not remove the first update's KL spike from the
+    # walking checkpoint (2.45 without, 3.56 at the first actor update after five warm-up
+    # iterations); that is Adam's first steps at 1e-3, which learning_rate 1e-4 keeps at ~0.02
     critic_warmup: int = 0
     # policy
     network: str = "cpu"
