@@ -95,7 +95,7 @@ def test_train_flags_map_onto_train_options():
                               "--assist-dropout", "0.3", "--adapt-band", "0.5,0.7", "--episode-s", "6",
                               "--assist-spread", "0.9", "--force-withdraw", "height",
                               "--assist-motor-speed", "3", "--max-std", "0.35",
-                              "--ppo-epochs", "3", "--student-epochs", "2",
+                              "--ppo-epochs", "3", "--student-epochs", "2", "--critic-warmup", "20",
                               "--self-imitation", "0.5", "--self-imitation-max-scale", "0.05",
                               "--self-imitation-per-pose", "--self-imitation-pose-draw", "size",
                               "--assist-per-pose", "--force-schedule", "adaptive",
@@ -105,7 +105,7 @@ def test_train_flags_map_onto_train_options():
     task, ppo = configs_for(baselines.get("ftsr"), "wheeled_biped", "mujoco", "mixed", 8, 10, 0,
                             train_options(args))
     assert (ppo.entropy_coef, ppo.learning_rate, ppo.desired_kl, ppo.max_std) == (0.002, 1e-4, 0.02, 0.35)
-    assert (ppo.epochs, ppo.student_epochs) == (3, 2)
+    assert (ppo.epochs, ppo.student_epochs, ppo.critic_warmup) == (3, 2, 20)
     assert (ppo.imitation_coef, ppo.imitation_max_scale, ppo.imitation_per_pose) == (0.5, 0.05, True)
     assert ppo.imitation_pose_draw == "size"
     assert (ppo.symmetry, ppo.symmetry_coef) == ("augment", 0.5)

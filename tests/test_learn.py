@@ -195,7 +195,7 @@ def test_epochs_set_the_optimizer_steps_of_one_update():
 def test_critic_warmup_fits_the_critics_and_holds_the_actor():
     """PPOConfig.critic_warmup: for that many iterations the update steps the critics only (the
     actor, its std and the learning rate as they were, no Adam state on the actor), and from
-    then on the actor learns; `--critic-warmup` maps to it."""
+    then on the actor learns (the flag's mapping: tests/test_cli.py)."""
     env, a = _small_learner(critic_warmup=2)
     pol = a.policy
     # the teacher encoder feeds the actor; the critics see its latent detached
@@ -216,11 +216,6 @@ def test_critic_warmup_fits_the_critics_and_holds_the_actor():
         else:
             assert actor_moved and all(p in a.optimizer.state for p in actor_params), it
     env.close()
-    from ftsr_bench.cli import build_parser, train_options
-    from ftsr_bench.train import configs_for
-    args = build_parser().parse_args(["train", "--critic-warmup", "20"])
-    _, ppo = configs_for(baselines.get("ftsr"), "wheeled_biped", "mujoco", "flat", 8, 10, 0, train_options(args))
-    assert ppo.critic_warmup == 20
     with pytest.raises(ValueError, match="critic_warmup"):
         PPOConfig(critic_warmup=-1)
 
