@@ -7,6 +7,7 @@ import hashlib
 import io
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from .atomic import replacing
@@ -22,8 +23,26 @@ FORMAT = "ftsr-bench/1"
 LEGACY_TASK_FIELDS = {"friction_combine": "robot", "restitution_combine": "robot"}
 
 
+# read back from files written before save() converted numpy scalars (the per-pose help's
+# averages were np.float64): the numpy scalar reconstructor with the float dtypes only, which
+# rebuilds a number from its bytes and runs no other code
+_LEGACY_NUMPY_GLOBALS = [np._core.multiarray.scalar, np.dtype, np.dtypes.Float64DType, np.dtypes.Float32DType]
+
+
 class CheckpointError(ValueError):
     pass
+
+
+def _python_scalars(x):
+    """The state with every numpy scalar as the Python number it holds (tensors and arrays as
+    they are), so that torch.load(weights_only=True) can read it back whatever produced it."""
+    if isinstance(x, dict):
+        return {k: _python_scalars(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return type(x)(_python_scalars(v) for v in x)
+    if isinstance(x, np.generic):
+        return x.item()
+    return x
 
 
 def _plain(x):
@@ -62,6 +81,7 @@ def save(path, method: str, task_cfg: TaskConfig, ppo_cfg: PPOConfig, learner_st
                       "iteration": learner_state["iteration"]}
     else:
         d["state"] = learner_state
+    d["state"], d["extra"] = _python_scalars(d["state"]), _python_scalars(d["extra"])
     # the payload is itself a torch file; its SHA-256 travels beside it so that any changed
     # byte is detected (torch's zip reader does not check CRCs)
     buf = io.BytesIO()
@@ -89,7 +109,8 @@ def load(path):
     if hashlib.sha256(outer["payload"]).hexdigest() != outer.get("sha256"):
         raise CheckpointError(f"checkpoint {str(path)!r} is corrupt: its SHA-256 does not match (tampered or truncated)")
     try:
-        d = torch.load(io.BytesIO(outer["payload"]), map_location="cpu", weights_only=True)
+        with torch.serialization.safe_globals(_LEGACY_NUMPY_GLOBALS):
+            d = torch.load(io.BytesIO(outer["payload"]), map_location="cpu", weights_only=True)
     except Exception as e:  # noqa: BLE001
         raise corrupt(e) from None
     if not isinstance(d, dict) or d.get("format") != FORMAT:

@@ -167,7 +167,9 @@ class AdaptiveScale:
         """statistic: this rollout's value of `cfg.adapt_statistic` (a fraction in [0, 1]);
         weight scales the smoothing (a per-pose schedule passes its pose's share of the
         rollout's episodes, so its average spans as many episodes as the one schedule's)."""
-        x = float(statistic)
+        # plain floats: a numpy scalar here (a per-pose share count / total) would reach the
+        # checkpoint, which torch.load(weights_only=True) then refuses to read
+        x, weight = float(statistic), float(weight)
         self.ema = x if self.ema is None else self.ema + self.smoothing * weight * (x - self.ema)
         if self.ema > self.cfg.adapt_high:
             self.scale = max(0.0, self.scale - self.cfg.adapt_step)
@@ -190,8 +192,9 @@ class AdaptiveScale:
         return self.scale
 
     def state_dict(self):
-        return {"scale": self.scale, "ema": self.ema, "ceiling": self.ceiling, "low": self.low,
-                "since_low": self.since_low, "stall_drops": self.stall_drops}
+        return {"scale": float(self.scale), "ema": None if self.ema is None else float(self.ema),
+                "ceiling": float(self.ceiling), "low": float(self.low),
+                "since_low": int(self.since_low), "stall_drops": int(self.stall_drops)}
 
     def load_state_dict(self, d):
         self.scale, self.ema = float(d["scale"]), (None if d["ema"] is None else float(d["ema"]))

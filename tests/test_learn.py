@@ -151,6 +151,38 @@ def test_tampered_and_foreign_checkpoints_refused(tmp_path):
         checkpoint.load(plain)
 
 
+def test_numpy_scalars_in_a_state_are_saved_as_python_numbers_and_older_files_still_load(tmp_path):
+    """torch.load(weights_only=True) refuses numpy scalars; a per-pose run once saved its help
+    averages as np.float64 and none of its checkpoints could be read. save() now writes them as
+    Python numbers, and load() still reads a file written before that (the float reconstructor
+    allowlisted, nothing else: the foreign-code case above stays refused)."""
+    import hashlib
+    import io
+    env, a = _small_learner()
+    state = {"policy": a.policy.state_dict(), "iteration": np.int64(7),
+             "task": {"ema": np.float64(0.25), "counts": [np.int64(3), np.float32(1.5)], "none": None}}
+    p = tmp_path / "c.pt"
+    checkpoint.save(p, "ftsr", env.cfg, a.cfg, state, extra={"x": np.float64(2.0)})
+    d, _, _ = checkpoint.load(p)
+    t = d["state"]["task"]
+    assert type(t["ema"]) is float and t["ema"] == 0.25 and type(d["state"]["iteration"]) is int
+    assert [type(v) for v in t["counts"]] == [int, float] and t["none"] is None
+    assert type(d["extra"]["x"]) is float
+    assert torch.equal(d["state"]["policy"]["log_std"], a.policy.state_dict()["log_std"])
+    # a file as save() wrote it before: the numpy scalar inside the payload
+    old = {"format": checkpoint.FORMAT, "method": "ftsr", "task_config": checkpoint._plain(env.cfg),
+           "ppo_config": checkpoint._plain(a.cfg), "extra": {},
+           "state": {"iteration": 7, "task": {"ema": np.float64(0.25)}}}
+    buf = io.BytesIO()
+    torch.save(old, buf)
+    legacy = tmp_path / "legacy.pt"
+    torch.save({"format": checkpoint.FORMAT, "sha256": hashlib.sha256(buf.getvalue()).hexdigest(),
+                "payload": buf.getvalue()}, legacy)
+    with pytest.raises(Exception):            # what the allowlist is there for
+        torch.load(io.BytesIO(buf.getvalue()), weights_only=True)
+    assert float(checkpoint.load(legacy)[0]["state"]["task"]["ema"]) == 0.25
+
+
 def test_std_cannot_go_negative_or_underflow():
     env, a = _small_learner()
     with torch.no_grad():

@@ -1,7 +1,9 @@
 import dataclasses
+import io
 
 import numpy as np
 import pytest
+import torch
 
 import ftsr_bench
 from ftsr_bench.config import TaskConfig
@@ -253,8 +255,14 @@ def test_assist_per_pose_gives_each_pose_its_own_adaptive_scale():
         if "final_pose" in info:
             assert np.all(info["final_pose"] == 1)
     assert u._ep_stats_pose[1, 0] == 8 and u._ep_stats_pose[1, 1] == 8 and u._ep_stats_pose[[0, 2, 3]].sum() == 0
-    # the schedules are saved with the task
-    d = t.state_dict()
+    # the schedules are saved with the task, in types a checkpoint can be read back with
+    # (torch.load(weights_only=True) refuses numpy scalars: the per-pose share once made the
+    # averages np.float64 and such a run's checkpoints could not be loaded)
+    buf = io.BytesIO()
+    torch.save(t.state_dict(), buf)
+    buf.seek(0)
+    d = torch.load(buf, weights_only=True)
+    assert [type(a["ema"]) for a in d["pose_adaptive"]] == [float, float, type(None), type(None)]
     v = FallRecoveryTask(cfg)
     v.load_state_dict(d)
     assert np.array_equal(v.pose_scales, t.pose_scales)
