@@ -1,11 +1,12 @@
 """Success of a checkpoint under a fixed assist scale s (diagnostic for the force schedule;
 the evaluation protocol otherwise, flat MuJoCo, 128 episodes):
 python scripts/assisted_eval.py CHECKPOINT [s ...] [--teacher] [--no-droop] [--effort-scale F]
-    [--assist-form wrench|lift] [--lift-max L]
+    [--assist-form wrench|lift] [--lift-max L] [--t-max T]
 --no-droop: motors without the torque-speed line (full effort at any speed); --effort-scale F:
 every effort limit times F (what stronger motors would do with the same weights); --assist-form:
 the help's form at those levels (default: the checkpoint's; lift: s x --lift-max of every body's
-weight, i.e. gravity (1 - s L) g)."""
+weight, i.e. gravity (1 - s L) g); --t-max T: Eq. 4's righting-torque gain (N m / rad, the
+checkpoint's 10 by default; 0 = the lift alone)."""
 import argparse
 import dataclasses
 import os
@@ -23,9 +24,11 @@ p.add_argument("--no-droop", action="store_true")
 p.add_argument("--effort-scale", type=float, default=1.0)
 p.add_argument("--assist-form", choices=ASSIST_FORMS, default=None)
 p.add_argument("--lift-max", type=float, default=None)
+p.add_argument("--t-max", type=float, default=None)
 args = p.parse_args()
 ac, cfg, _, _ = policy_from_checkpoint(args.checkpoint)
-form = {k: v for k, v in (("form", args.assist_form), ("lift_max", args.lift_max)) if v is not None}
+form = {k: v for k, v in (("form", args.assist_form), ("lift_max", args.lift_max), ("t_max", args.t_max))
+        if v is not None}
 if form:
     cfg = dataclasses.replace(cfg, force=dataclasses.replace(cfg.force, **form))
 spec = robots.get(cfg.robot)
@@ -37,6 +40,8 @@ if args.effort_scale != 1.0:
 label = ("teacher" if args.teacher else "student") + (" no-droop" if args.no_droop else "")
 if args.effort_scale != 1.0:
     label += f" effort x{args.effort_scale:g}"
+if args.t_max is not None:
+    label += f" t_max {cfg.force.t_max:g}"
 if cfg.force.form == "lift":
     label += f" lift x{cfg.force.lift_max:g}"
 with robots.overridden(cfg.robot, **motors):
