@@ -63,8 +63,11 @@ class FallRecoveryVectorEnv(VectorEnv):
             mask[ids] = True
             info["final_obs"], info["_final_obs"] = final, mask
             info["final_obs_groups"] = {k: v.astype(np.float32) for k, v in tinfo["final_obs"].items()}
-            for k in ("final_height", "final_assist_scale", "final_first_episode", "final_pose", "final_rise_start"):
-                info[k] = tinfo[k]
+            # every per-episode result the task reports (final_height, final_success, ...): a
+            # fixed list here once dropped final_success, and self-imitation failed on it
+            for k, v in tinfo.items():
+                if k.startswith("final_") and k != "final_obs":
+                    info[k] = v
             info["final_ids"] = ids
         return (np.clip(obs["policy"], -OBS_BOUND, OBS_BOUND).astype(np.float32), reward.astype(np.float64),
                 term, trunc, info)

@@ -154,6 +154,26 @@ def test_resume_with_imitation_is_bit_exact(tmp_path):
     assert torch.equal(a.traces.length, b.traces.length)
 
 
+def test_episode_ends_reach_the_learner_with_the_tasks_results():
+    """The env passes every per-episode result of the task through to the learner, so that
+    self-imitation can pick the episodes that succeeded by the task's rule (it once got no
+    final_success and failed at the first episode end of any run with it on)."""
+    from ftsr_bench.train import build, configs_for
+    m = baselines.get("ftsr")
+    task_cfg, ppo_cfg = configs_for(m, "wheeled_biped", "mujoco", "flat", 4, 10, 0)
+    task_cfg = dataclasses.replace(task_cfg, episode_s=1.0, stagger_start=False)
+    env, a = build(m, task_cfg, dataclasses.replace(ppo_cfg, num_steps=60, imitation_coef=1.0), 0)
+    seen = []
+    a._on_episode_end = lambda info, ids, f=a._on_episode_end: (seen.append((info, ids)), f(info, ids))
+    a.collect()
+    assert seen, "no episode ended"
+    info, ids = seen[0]
+    task_keys = {"final_height", "final_success", "final_assist_scale", "final_first_episode",
+                 "final_pose", "final_rise_start", "final_ids"}
+    assert task_keys <= set(info)
+    assert np.array_equal(info["final_success"], env.task.episode_succeeded(ids, info["final_height"]))
+
+
 def test_imitation_config_is_validated():
     for bad in (dict(imitation_coef=-1.0), dict(imitation_max_scale=1.5), dict(imitation_batch=0)):
         with pytest.raises(ValueError, match="imitation"):
