@@ -36,12 +36,10 @@ def policy_from_checkpoint(path):
     """-> (ActorCritic in eval mode, TaskConfig, PPOConfig, checkpoint dict)."""
     d, task_cfg, ppo_cfg = checkpoint.load(path)
     import robots
-    from .task import GRID_X, GRID_Y
+    from .task import observation_dims
     spec = robots.get(task_cfg.robot)
-    J, L = spec.num_joints, len(spec.leg_idx)
-    obs_dim = 9 + L + 2 * J
-    dims = {"policy": obs_dim, "teacher": 3 * len(spec.foot_links) + 20,
-            "critic": len(GRID_X) * len(GRID_Y) + 4, "history": obs_dim * task_cfg.history}
+    J = spec.num_joints
+    dims = observation_dims(spec, task_cfg)
     n_heads = max(1, len(ppo_cfg.reward_groups))
     policy_state = d["state"]["policy"]
     hidden, enc = NETWORK_PRESETS[ppo_cfg.network]

@@ -93,6 +93,17 @@ RISE_BANK_MIN = 64       # recorded states before a reset may start from one
 _GRID = tuple(g.ravel()[None] for g in np.meshgrid(GRID_X, GRID_Y, indexing="ij"))
 
 
+def observation_dims(spec, cfg) -> dict:
+    """Sizes of the observation groups for a robot and task configuration, the one place they
+    are computed: the task's observations and the networks rebuilt from a checkpoint both read
+    them (a second copy in the evaluation once missed assist_observed's six critic slots)."""
+    policy = 9 + len(spec.leg_idx) + 2 * spec.num_joints
+    return {"policy": policy,
+            "teacher": 3 * len(spec.foot_links) + 1 + 13 + 6,
+            "critic": len(GRID_X) * len(GRID_Y) + 1 + 3 + (6 if cfg.assist_observed == "critic" else 0),
+            "history": policy * cfg.history}
+
+
 def _combine_with_ground(robot_value, ground_value, combine):
     """The contact coefficient for a DR sample of the robot's: "average" = PhysX's default
     combine mode in the paper's IsaacGym, (robot + ground) / 2; "robot" = the sample as is."""
@@ -207,15 +218,15 @@ class FallRecoveryTask:
     # -- sizes ----------------------------------------------------------------------------
     @property
     def obs_dim(self):
-        return 9 + len(self.leg_idx) + 2 * self.J
+        return observation_dims(self.spec, self.cfg)["policy"]
 
     @property
     def teacher_dim(self):
-        return 3 * len(self.spec.foot_links) + 1 + 13 + 6
+        return observation_dims(self.spec, self.cfg)["teacher"]
 
     @property
     def critic_dim(self):
-        return len(GRID_X) * len(GRID_Y) + 1 + 3 + (6 if self.cfg.assist_observed == "critic" else 0)
+        return observation_dims(self.spec, self.cfg)["critic"]
 
     @property
     def action_dim(self):

@@ -183,6 +183,28 @@ def test_numpy_scalars_in_a_state_are_saved_as_python_numbers_and_older_files_st
     assert float(checkpoint.load(legacy)[0]["state"]["task"]["ema"]) == 0.25
 
 
+@pytest.mark.parametrize("task_change", [{}, {"assist_observed": "critic"}, {"history": 3}])
+def test_a_checkpoint_rebuilds_the_network_it_was_saved_from(tmp_path, task_change):
+    """`policy_from_checkpoint` (eval, export, the scripts) sizes the networks from the saved
+    configuration by the task's own observation sizes: a checkpoint trained with the help in the
+    critic state (six more critic slots) once could not be evaluated at all."""
+    from ftsr_bench.evaluate import policy_from_checkpoint
+    from ftsr_bench.train import build, configs_for, save_checkpoint
+    m = baselines.get("ftsr")
+    task_cfg, ppo_cfg = configs_for(m, "wheeled_biped", "mujoco", "flat", 4, 10, 0)
+    task_cfg = dataclasses.replace(task_cfg, **task_change)
+    env, a = build(m, task_cfg, dataclasses.replace(ppo_cfg, num_steps=4), 0)
+    a.iterate()
+    save_checkpoint(a, m, env.cfg, a.cfg, tmp_path / "c.pt")
+    ac, _, _, _ = policy_from_checkpoint(tmp_path / "c.pt")
+    for k, v in a.policy.state_dict().items():
+        assert torch.equal(ac.state_dict()[k], v), k
+    obs = {k: torch.as_tensor(v, dtype=torch.float32) for k, v in env.task.obs.items()}
+    obs["is_student"] = torch.ones(4, dtype=torch.bool)
+    with torch.no_grad():
+        assert torch.equal(ac.act_mean(obs), a.policy.act_mean(obs))
+
+
 def test_std_cannot_go_negative_or_underflow():
     env, a = _small_learner()
     with torch.no_grad():
