@@ -263,6 +263,13 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
     if reset_std is not None and not init_from:
         raise ValueError(f"reset_std {reset_std} needs init_from (a checkpoint to continue); valid: "
                          "--reset-std S together with --init-from CKPT")
+    if init_from and not (resume and last.exists()):
+        # the warm start takes every tensor whose shape matches: another robot's would fill some
+        # hidden layers and nothing else, silently
+        src_robot = checkpoint.load(init_from)[1].robot
+        if src_robot != task_cfg.robot:
+            raise ValueError(f"init_from {init_from!r} is a {src_robot!r} checkpoint, not one of robot "
+                             f"{task_cfg.robot!r}; valid: a checkpoint trained on {task_cfg.robot!r}")
     out.mkdir(parents=True, exist_ok=True)
     if resume and last.exists():
         d, task_cfg, ppo_cfg = checkpoint.load(last)
@@ -285,6 +292,10 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
             with torch.no_grad():
                 learner.policy.log_std.fill_(math.log(reset_std))
         log(f"initialized weights from {init_from}" + ("" if reset_std is None else f", policy std {reset_std}"))
+        if learner.warm_start_missing:   # e.g. the cost critics of a walk_pretrain source
+            log(f"warm start: {len(learner.warm_start_missing)} tensors not in {init_from} keep their fresh "
+                f"initialization ({', '.join(learner.warm_start_missing[:6])}"
+                + (", ..." if len(learner.warm_start_missing) > 6 else "") + ")")
         if ppo_cfg.learning_rate > WARM_START_LR_WARN:
             log(f"warning: initial learning rate {ppo_cfg.learning_rate:g} on a warm start: a fresh Adam's first "
                 f"steps moved such a policy by a KL of ~2.5 in the first update (walking start, std 0.3; ~280 "

@@ -48,6 +48,8 @@ def cli(*args, timeout=300):
      "form 'lift' takes withdraw 'scale'"),
     (["train", "--critic-warmup", "-1"], "critic-warmup -1 out of range; valid: 0..100000"),
     (["train", "--reset-std", "0.3", "--iterations", "1"], "needs init_from"),
+    (["train", "--robot", "g1_23dof", "--init-from", "checkpoints/walk_pretrain_wheeled_biped.pt", "--iterations", "1",
+      "--out", "{tmp}"], "is a 'wheeled_biped' checkpoint, not one of robot 'g1_23dof'"),
     (["train", "--reset-std", "0.3", "--resume", "--out", "{tmp}"], "does not apply to a resume"),
     (["eval", "--checkpoint", "x.pt", "--episodes", "-3"], "out of range"),
     (["render", "--pose", "upside", "--out", "x.webm"], "valid choices: front, back, left, right"),
