@@ -180,7 +180,8 @@ def build_parser():
                    help="passes of the student encoder's regression after each update (default 5)")
     t.add_argument("--critic-warmup", type=_range("critic-warmup", 0, 100000), default=0, metavar="N",
                    help="the first N iterations fit the critics only (actor, std and learning rate held), for a "
-                        "warm start whose critics were fitted to another task; it does not remove the first actor "
+                        "warm start whose critics are fresh or fitted to another task (from walk_pretrain the shared critic "
+                        "is fresh: the source has one unshared critic); it does not remove the first actor "
                         "update's KL spike, --learning-rate 1e-4 does (README \"Decisions\"; default 0, off)")
     t.add_argument("--symmetry", type=_choice("symmetry", SYMMETRIES), default="none",
                    help="augment: left-right symmetry in the update: a mirror loss on the actor's mean and the "

@@ -52,8 +52,9 @@ class PPOConfig:
     lr_max: float = 1e-2
     # iterations (from iteration 0) in which the update fits the critics only: no surrogate,
     # entropy or auxiliary loss, the actor and its std unchanged, the learning rate held (with
-    # the actor still the KL rule would raise it to lr_max). For a warm start whose critics were
-    # fitted to another task. Measured: it does not remove the first update's KL spike from the
+    # the actor still the KL rule would raise it to lr_max). For a warm start whose critics are
+    # fresh or fitted to another task (from walk_pretrain the shared critic is fresh: the source
+    # has one unshared critic, whose tensors do not match by name). Measured: it does not remove the first update's KL spike from the
     # walking checkpoint (2.45 without, 3.56 at the first actor update after five warm-up
     # iterations); that is Adam's first steps at 1e-3, which learning_rate 1e-4 keeps at ~0.02
     critic_warmup: int = 0
