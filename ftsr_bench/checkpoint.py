@@ -26,7 +26,8 @@ LEGACY_TASK_FIELDS = {"friction_combine": "robot", "restitution_combine": "robot
 # read back from files written before save() converted numpy scalars (the per-pose help's
 # averages were np.float64): the numpy scalar reconstructor with the float dtypes only, which
 # rebuilds a number from its bytes and runs no other code
-_LEGACY_NUMPY_GLOBALS = [np._core.multiarray.scalar, np.dtype, np.dtypes.Float64DType, np.dtypes.Float32DType]
+_LEGACY_NUMPY_GLOBALS = [(getattr(np, "_core", None) or np.core).multiarray.scalar, np.dtype,
+                         np.dtypes.Float64DType, np.dtypes.Float32DType]   # numpy 2's path, 1.x's
 
 
 class CheckpointError(ValueError):
