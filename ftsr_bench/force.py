@@ -192,9 +192,8 @@ class AdaptiveScale:
         return self.scale
 
     def state_dict(self):
-        return {"scale": float(self.scale), "ema": None if self.ema is None else float(self.ema),
-                "ceiling": float(self.ceiling), "low": float(self.low),
-                "since_low": int(self.since_low), "stall_drops": int(self.stall_drops)}
+        return {"scale": self.scale, "ema": self.ema, "ceiling": self.ceiling, "low": self.low,
+                "since_low": self.since_low, "stall_drops": self.stall_drops}
 
     def load_state_dict(self, d):
         self.scale, self.ema = float(d["scale"]), (None if d["ema"] is None else float(d["ema"]))

@@ -263,10 +263,12 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
     if reset_std is not None and not init_from:
         raise ValueError(f"reset_std {reset_std} needs init_from (a checkpoint to continue); valid: "
                          "--reset-std S together with --init-from CKPT")
+    warm_start = None   # (dict, TaskConfig, PPOConfig) of init_from, read once
     if init_from and not (resume and last.exists()):
+        warm_start = checkpoint.load(init_from)
         # the warm start takes every tensor whose shape matches: another robot's would fill some
         # hidden layers and nothing else, silently
-        src_robot = checkpoint.load(init_from)[1].robot
+        src_robot = warm_start[1].robot
         if src_robot != task_cfg.robot:
             raise ValueError(f"init_from {init_from!r} is a {src_robot!r} checkpoint, not one of robot "
                              f"{task_cfg.robot!r}; valid: a checkpoint trained on {task_cfg.robot!r}")
@@ -284,7 +286,7 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
             learner.obs = learner._groups(None, {"groups": env.task.obs, "is_student": env.task.is_student})
         log(f"resumed from {last} at iteration {learner.iteration}")
     elif init_from:
-        d0, _, _ = checkpoint.load(init_from)
+        d0 = warm_start[0]
         # a weights-only (shipped) checkpoint keeps its learner config at the top level only;
         # the latent transplant of a proprioception-only learner reads it from the state
         learner.load_state_dict({"ppo_config": d0["ppo_config"], **d0["state"]}, weights_only_policy=True)
