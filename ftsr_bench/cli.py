@@ -32,6 +32,13 @@ def _range(name, lo, hi, typ=int):
     return parse
 
 
+def _std_values(s):
+    """--reset-std: one std for every joint or one per joint (comma-separated), each in 0.05..2.0."""
+    one = _range("reset-std", 0.05, 2.0, float)
+    vals = tuple(one(v) for v in s.split(","))
+    return vals[0] if len(vals) == 1 else vals
+
+
 def _terrain(s):
     from .terrain import terrain_types
     try:
@@ -205,8 +212,11 @@ def build_parser():
     t.add_argument("--out", default=None)
     t.add_argument("--resume", action="store_true")
     t.add_argument("--init-from", default=None)
-    t.add_argument("--reset-std", type=_range("reset-std", 0.05, 2.0, float), default=None,
-                   help="with --init-from: start the policy std at this value instead of the source's")
+    t.add_argument("--reset-std", type=_std_values, default=None,
+                   help="with --init-from: start the policy std at this value instead of the source's; "
+                        "one value for every joint, or one per joint in the action order, comma-separated "
+                        "(e.g. 0.9,0.3,0.3,0.3,0.9,0.3,0.3,0.3: the wheeled biped's hips, whose action "
+                        "scale is a third of the femur's, explored as far in radians)")
     t.add_argument("--checkpoint-every", type=_range("checkpoint-every", 1, 100000), default=25)
     t.add_argument("--keep-every", type=_range("keep-every", 1, 100000), default=50)
     t.add_argument("--no-progress", action="store_true")

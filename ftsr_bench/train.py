@@ -3,13 +3,14 @@ periodic atomic checkpoints, exact resume, warm start."""
 from __future__ import annotations
 
 import csv
-import math
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import torch
+
+import robots
 
 from . import checkpoint
 from .atomic import write_csv, write_json
@@ -245,11 +246,12 @@ WARM_START_LR_WARN = 3e-4
 
 def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, resume: bool = False,
           init_from: str | None = None, checkpoint_every: int = 50, keep_every: int = 100,
-          progress: bool = True, log=print, reset_std: float | None = None, eval_every: int = 0,
+          progress: bool = True, log=print, reset_std: float | tuple[float, ...] | None = None, eval_every: int = 0,
           eval_episodes: int = 100, eval_seed: int = 1234, eval_terrain: str = "flat"):
     """reset_std (with init_from): start the policy's exploration std at this value instead of
     the source's (the std is a trained parameter; a lower one makes training rollouts closer to
-    the deterministic policy that is evaluated). eval_every > 0: the evaluation protocol on the
+    the deterministic policy that is evaluated); one value for every joint or one per joint, in
+    the action order. eval_every > 0: the evaluation protocol on the
     current policy every that many iterations (`PeriodicEval`, `eval.csv`; its time is not
     counted as training time)."""
     if eval_every < 0 or eval_episodes < 1:
@@ -272,6 +274,10 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
         if src_robot != task_cfg.robot:
             raise ValueError(f"init_from {init_from!r} is a {src_robot!r} checkpoint, not one of robot "
                              f"{task_cfg.robot!r}; valid: a checkpoint trained on {task_cfg.robot!r}")
+        n_joints = robots.get(task_cfg.robot).num_joints
+        if isinstance(reset_std, tuple) and len(reset_std) != n_joints:
+            raise ValueError(f"reset_std {','.join(map(str, reset_std))} has {len(reset_std)} values; valid: one, "
+                             f"or {n_joints} (one per joint of {task_cfg.robot!r}, in the action order)")
     out.mkdir(parents=True, exist_ok=True)
     if resume and last.exists():
         d, task_cfg, ppo_cfg = checkpoint.load(last)
@@ -292,7 +298,8 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
         learner.load_state_dict({"ppo_config": d0["ppo_config"], **d0["state"]}, weights_only_policy=True)
         if reset_std is not None:
             with torch.no_grad():
-                learner.policy.log_std.fill_(math.log(reset_std))
+                learner.policy.log_std.copy_(torch.log(torch.as_tensor(reset_std, dtype=learner.policy.log_std.dtype)
+                                                       .expand_as(learner.policy.log_std)))
         log(f"initialized weights from {init_from}" + ("" if reset_std is None else f", policy std {reset_std}"))
         if learner.warm_start_missing:   # e.g. the cost critics of a walk_pretrain source
             log(f"warm start: {len(learner.warm_start_missing)} tensors not in {init_from} keep their fresh "

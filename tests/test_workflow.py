@@ -325,3 +325,26 @@ def test_a_warm_start_at_the_default_learning_rate_is_warned_about(tmp_path):
         assert bool(hits) == warned, (lr, lines)
         if warned:
             assert f"{lr:g}" in hits[0] and "--learning-rate 1e-4" in hits[0]
+
+
+def test_reset_std_sets_each_joints_exploration_from_one_or_per_joint_values(tmp_path):
+    """--reset-std with --init-from: one value for every joint, or one per joint in the action
+    order (the hips' action scale is a third of the femur's, so equal action noise explores them a
+    third as far in radians); after one update at 1e-4 each std is still within 5 % of its start,
+    and a count that is neither one nor the joint count is refused before anything is written."""
+    import dataclasses
+    import pytest
+    import baselines
+    from ftsr_bench.train import configs_for, train
+    m = baselines.get("ftsr")
+    task_cfg, ppo_cfg = configs_for(m, "wheeled_biped", "mujoco", "flat", 8, 1, 0)
+    ppo_cfg = dataclasses.replace(ppo_cfg, learning_rate=1e-4)
+    kw = dict(init_from="checkpoints/walk_pretrain_wheeled_biped.pt", progress=False, log=lambda *a: None)
+    per_joint = (0.9, 0.3, 0.3, 0.3, 0.9, 0.3, 0.3, 0.3)
+    for reset, want in ((0.3, (0.3,) * 8), (per_joint, per_joint)):
+        learner = train(m, task_cfg, ppo_cfg, 1, tmp_path / str(reset), reset_std=reset, **kw)
+        std = learner.policy.log_std.exp().detach().numpy()
+        assert std == pytest.approx(want, rel=0.05), (reset, std)
+    with pytest.raises(ValueError, match="has 2 values; valid: one, or 8"):
+        train(m, task_cfg, ppo_cfg, 1, tmp_path / "bad", reset_std=(0.3, 0.9), **kw)
+    assert not (tmp_path / "bad").exists()
