@@ -275,7 +275,7 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
             raise ValueError(f"init_from {init_from!r} is a {src_robot!r} checkpoint, not one of robot "
                              f"{task_cfg.robot!r}; valid: a checkpoint trained on {task_cfg.robot!r}")
         n_joints = robots.get(task_cfg.robot).num_joints
-        if isinstance(reset_std, tuple) and len(reset_std) != n_joints:
+        if reset_std is not None and not isinstance(reset_std, (int, float)) and len(reset_std) != n_joints:
             raise ValueError(f"reset_std {','.join(map(str, reset_std))} has {len(reset_std)} values; valid: one, "
                              f"or {n_joints} (one per joint of {task_cfg.robot!r}, in the action order)")
     out.mkdir(parents=True, exist_ok=True)

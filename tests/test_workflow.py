@@ -347,4 +347,6 @@ def test_reset_std_sets_each_joints_exploration_from_one_or_per_joint_values(tmp
         assert std == pytest.approx(want, rel=0.05), (reset, std)
     with pytest.raises(ValueError, match="has 2 values; valid: one, or 8"):
         train(m, task_cfg, ppo_cfg, 1, tmp_path / "bad", reset_std=(0.3, 0.9), **kw)
+    with pytest.raises(ValueError, match="has 3 values"):   # a list from the API is checked too
+        train(m, task_cfg, ppo_cfg, 1, tmp_path / "bad", reset_std=[0.3, 0.9, 0.3], **kw)
     assert not (tmp_path / "bad").exists()
