@@ -112,6 +112,9 @@ def build_parser():
     t.add_argument("--adapt-stall-ceiling", action=argparse.BooleanOptionalAction, default=True,
                    help="keep the stepped s as a ceiling the band cannot raise s above (default); "
                         "--no-adapt-stall-ceiling lets the band give the help back")
+    t.add_argument("--adapt-giveback", type=_range("adapt-giveback", 0.0, 1.0, float), default=1.0, metavar="M",
+                   help="adaptive schedule: the band may raise s at most M above the lowest s it has reached "
+                        "(default 1 = no limit)")
     t.add_argument("--pose-curriculum", action="store_true",
                    help="sample the fallen poses the policy still fails more often (weights 1 - success + 0.2)")
     t.add_argument("--assist-dropout", type=_range("assist-dropout", 0.0, 1.0, float), default=0.0,

@@ -82,6 +82,11 @@ class ForceGuidanceConfig:
     # the stepped s as a ceiling (the band can lower s, not raise it above); False: the band may
     # give the help back at its own pace (the step is then a probe of lower help)
     adapt_stall_ceiling: bool = True
+    # the most the band may give back (adaptive only; >= 1 = no limit): s is kept at or below
+    # the lowest s it has reached plus this. Why: on seed 11 with stage 1's reward from the start
+    # the policy rose unaided (58 % at 47 min), then began to lose it at s ~0.16, and the band's
+    # answer, help back up to 0.535, let it lean on the help again (docs/sixty_minute_attempts.md)
+    adapt_giveback: float = 1.0
 
     def __post_init__(self):
         if self.schedule not in FORCE_SCHEDULES:
@@ -112,6 +117,12 @@ class ForceGuidanceConfig:
         if self.adapt_stall and self.schedule != "adaptive":
             raise ValueError(f"ForceGuidanceConfig.adapt_stall = {self.adapt_stall} needs schedule 'adaptive', "
                              f"not {self.schedule!r}")
+        if not self.adapt_giveback >= 0:
+            raise ValueError(f"ForceGuidanceConfig.adapt_giveback = {self.adapt_giveback} must be >= 0 "
+                             f"(0 = s never rises, >= 1 = no limit)")
+        if self.adapt_giveback < 1 and self.schedule != "adaptive":
+            raise ValueError(f"ForceGuidanceConfig.adapt_giveback = {self.adapt_giveback} needs schedule "
+                             f"'adaptive', not {self.schedule!r}")
         for name in ("f_max", "mu", "t_max"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"ForceGuidanceConfig.{name} = {getattr(self, name)} must be >= 0")
@@ -155,13 +166,17 @@ class AdaptiveScale:
     s; updates below it, the policy failing, do not count). At `adapt_stall` of them s is
     multiplied by `adapt_stall_factor` (set to 0 below one `adapt_step`), that value becomes the
     `ceiling` of s from then on (unless `cfg.adapt_stall_ceiling` is False), and `dropped` is
-    True for that update (the learner resets its optimizers on it)."""
+    True for that update (the learner resets its optimizers on it).
+
+    With `cfg.adapt_giveback` < 1, s is also kept at or below `lowest` (the lowest s set so
+    far) + adapt_giveback: the band may give some help back, not all of it."""
 
     def __init__(self, cfg: ForceGuidanceConfig, smoothing: float = 0.3):
         self.cfg, self.smoothing = cfg, smoothing
         self.scale, self.ema = cfg.adapt_start, None
         self.ceiling, self.low, self.since_low, self.stall_drops = 1.0, cfg.adapt_start, 0, 0
         self.dropped = False
+        self.lowest = cfg.adapt_start
 
     def update(self, statistic: float, weight: float = 1.0) -> float:
         """statistic: this rollout's value of `cfg.adapt_statistic` (a fraction in [0, 1]);
@@ -174,7 +189,7 @@ class AdaptiveScale:
         if self.ema > self.cfg.adapt_high:
             self.scale = max(0.0, self.scale - self.cfg.adapt_step)
         elif self.ema < self.cfg.adapt_low:
-            self.scale = min(self.ceiling, self.scale + self.cfg.adapt_step)
+            self.scale = min(self.ceiling, self.lowest + self.cfg.adapt_giveback, self.scale + self.cfg.adapt_step)
         self.dropped = False
         if self.cfg.adapt_stall:
             if self.scale < self.low - 1e-9:
@@ -189,17 +204,20 @@ class AdaptiveScale:
                     self.ceiling = self.scale
                 self.since_low, self.dropped = 0, True
                 self.stall_drops += 1
+        self.lowest = min(self.lowest, self.scale)
         return self.scale
 
     def state_dict(self):
         return {"scale": self.scale, "ema": self.ema, "ceiling": self.ceiling, "low": self.low,
-                "since_low": self.since_low, "stall_drops": self.stall_drops}
+                "since_low": self.since_low, "stall_drops": self.stall_drops, "lowest": self.lowest}
 
     def load_state_dict(self, d):
         self.scale, self.ema = float(d["scale"]), (None if d["ema"] is None else float(d["ema"]))
         # checkpoints from before the stall step: no ceiling, the count starts at the saved s
         self.ceiling, self.low = float(d.get("ceiling", 1.0)), float(d.get("low", self.scale))
         self.since_low, self.stall_drops = int(d.get("since_low", 0)), int(d.get("stall_drops", 0))
+        # checkpoints from before the give-back cap: the lowest s is not known, the saved s stands in
+        self.lowest = float(d.get("lowest", self.scale))
 
 
 def assist_wrench(height, h_cmd, quat, iteration, cfg: ForceGuidanceConfig, scale=None):

@@ -42,6 +42,7 @@ class TrainOptions:
     adapt_stall: int = 0                  # stall step after this many held updates without a new low of s (0 = off)
     adapt_stall_factor: float = 0.5       # ... s <- s x this, and a ceiling (ForceGuidanceConfig.adapt_stall)
     adapt_stall_ceiling: bool = True      # ... the stepped s as a ceiling on what the band may give back
+    adapt_giveback: float = 1.0           # s kept <= its lowest so far + this (ForceGuidanceConfig; 1 = no limit)
     force_withdraw: str = "scale"         # what s withdraws: "scale" (Eq. 4) or "height" (ForceGuidanceConfig)
     assist_form: str = "wrench"           # the help: Eq. 4's base "wrench" or a "lift" (reduced gravity)
     lift_max: float = 0.8                 # ... the fraction of the weight the lift cancels at s = 1
@@ -93,7 +94,7 @@ def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
                                 adapt_statistic=o.adapt_statistic, withdraw=o.force_withdraw,
                                 form=o.assist_form, lift_max=o.lift_max,
                                 adapt_stall=o.adapt_stall, adapt_stall_factor=o.adapt_stall_factor,
-                                adapt_stall_ceiling=o.adapt_stall_ceiling)
+                                adapt_stall_ceiling=o.adapt_stall_ceiling, adapt_giveback=o.adapt_giveback)
     from .force import ForceCurriculumConfig
     curriculum = ForceCurriculumConfig(f_start=round(0.6 * mass * 9.81, 1), success_height=spec.success_height)
     task_kw = dict(robot=robot, backend=backend, terrain=terrain, num_envs=num_envs, seed=seed,

@@ -33,6 +33,9 @@ def cli(*args, timeout=300):
     (["train", "--adapt-stall", "100", "--iterations", "1"],
      "adapt_stall = 100 needs schedule 'adaptive', not 'time'"),
     (["train", "--adapt-stall-factor", "1.5"], "adapt-stall-factor 1.5 out of range"),
+    (["train", "--adapt-giveback", "1.5"], "adapt-giveback 1.5 out of range"),
+    (["train", "--adapt-giveback", "0.2", "--iterations", "1"],
+     "adapt_giveback = 0.2 needs schedule 'adaptive', not 'time'"),
     (["train", "--symmetry", "mirror"], "valid choices: none, augment"),
     (["train", "--symmetry-coef", "-1"], "symmetry-coef -1.0 out of range"),
     (["train", "--rise-starts", "1.5"], "rise-starts 1.5 out of range"),
@@ -105,7 +108,7 @@ def test_train_flags_map_onto_train_options():
                               "--self-imitation-per-pose", "--self-imitation-pose-draw", "size",
                               "--assist-per-pose", "--force-schedule", "adaptive",
                               "--adapt-statistic", "episode_success", "--adapt-stall", "150",
-                              "--adapt-stall-factor", "0.4", "--no-adapt-stall-ceiling",
+                              "--adapt-stall-factor", "0.4", "--no-adapt-stall-ceiling", "--adapt-giveback", "0.1",
                               "--symmetry", "augment", "--symmetry-coef", "0.5"])
     task, ppo = configs_for(baselines.get("ftsr"), "wheeled_biped", "mujoco", "mixed", 8, 10, 0,
                             train_options(args))
@@ -126,3 +129,4 @@ def test_train_flags_map_onto_train_options():
     assert task.episode_success == "end_height"   # the default: every documented run's rule
     assert (flat.force.form, flat.force.lift_max) == ("lift", 0.6) and task.force.form == "wrench"
     assert (task.force.adapt_stall, task.force.adapt_stall_factor, task.force.adapt_stall_ceiling) == (150, 0.4, False)
+    assert task.force.adapt_giveback == 0.1 and flat.force.adapt_giveback == 1.0

@@ -174,6 +174,43 @@ def test_stall_step_lowers_s_and_keeps_it_as_a_ceiling():
         ForceGuidanceConfig(schedule="adaptive", adapt_stall=10, adapt_stall_factor=1.0)
 
 
+def test_giveback_cap_keeps_s_near_the_lowest_it_reached():
+    cfg = ForceGuidanceConfig(schedule="adaptive", adapt_step=0.1, adapt_high=0.75, adapt_low=0.5,
+                              adapt_giveback=0.2)
+    a = AdaptiveScale(cfg, smoothing=1.0)
+    for _ in range(5):
+        a.update(0.9)                                   # withdrawn to 0.5
+    assert a.scale == pytest.approx(0.5) and a.lowest == pytest.approx(0.5)
+    for _ in range(5):
+        a.update(0.0)                                   # failing: given back only up to 0.5 + 0.2
+    assert a.scale == pytest.approx(0.7)
+    a.update(0.9)
+    a.update(0.9)                                       # a new low, 0.5 again: the cap stays at 0.7
+    a.update(0.9)                                       # 0.4: the cap follows it down
+    assert a.lowest == pytest.approx(0.4)
+    for _ in range(5):
+        a.update(0.0)
+    assert a.scale == pytest.approx(0.6)
+    b = AdaptiveScale(cfg, smoothing=1.0)
+    b.load_state_dict(a.state_dict())                   # exact resume: the lowest s too
+    assert (b.scale, b.lowest) == (a.scale, a.lowest)
+    legacy = {k: v for k, v in a.state_dict().items() if k != "lowest"}
+    b.load_state_dict(legacy)                           # older checkpoints: the saved s stands in
+    assert b.lowest == b.scale
+    # off (the default, 1): the band gives all the help back
+    c = AdaptiveScale(ForceGuidanceConfig(schedule="adaptive", adapt_step=0.1, adapt_high=0.75, adapt_low=0.5),
+                      smoothing=1.0)
+    for _ in range(5):
+        c.update(0.9)
+    for _ in range(5):
+        c.update(0.0)
+    assert c.scale == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="adapt_giveback = -0.1 must be >= 0"):
+        ForceGuidanceConfig(schedule="adaptive", adapt_giveback=-0.1)
+    with pytest.raises(ValueError, match="needs schedule 'adaptive', not 'time'"):
+        ForceGuidanceConfig(schedule="time", adapt_giveback=0.2)
+
+
 def test_adaptive_smoothing():
     cfg = ForceGuidanceConfig(schedule="adaptive", adapt_step=0.1, adapt_high=0.75, adapt_low=0.5)
     a = AdaptiveScale(cfg, smoothing=0.3)
