@@ -159,6 +159,9 @@ def build_parser():
                         "critic (the critic state instead; the actor cannot tell how much help it gets)")
     t.add_argument("--adapt-statistic", type=_choice("adapt-statistic", ADAPT_STATISTICS),
                    default="frac_above_h2", help="what --adapt-band applies to: frac_above_h2 (actuated env-steps above h2, all envs), episode_success (assisted episodes of the rollout that succeeded, by --episode-success) or assisted_frac_above_h2 (the first over assisted episodes only)")
+    t.add_argument("--stage-heights", type=_heights, default=None, metavar="H1,H2,H3",
+                   help="the stage target heights and the 2/3 rule's thresholds, m (default: the robot's; "
+                        "wheeled_biped 0.40,0.60,0.75)")
     t.add_argument("--initial-stage", type=_range("initial-stage", 0, 2), default=0,
                    help="stage the reward schedule starts in (when continuing a staged run with --init-from)")
     t.add_argument("--episode-s", type=_range("episode-s", 1.0, 600.0, float), default=None,
@@ -313,6 +316,18 @@ def _band(text):
     if not ok:
         raise argparse.ArgumentTypeError(f"invalid adapt-band {text!r}; valid: LOW,HIGH with 0 <= LOW <= HIGH <= 1")
     return lo, hi
+
+
+def _heights(text):
+    try:
+        h = tuple(float(v) for v in text.split(","))
+        ok = len(h) == 3 and 0 < h[0] < h[1] < h[2] <= 2.0
+    except ValueError:
+        ok = False
+    if not ok:
+        raise argparse.ArgumentTypeError(f"invalid stage-heights {text!r}; valid: H1,H2,H3 in metres with "
+                                         "0 < H1 < H2 < H3 <= 2")
+    return h
 
 
 def train_options(args):

@@ -86,6 +86,12 @@ class TaskConfig:
     spawn_type: str | None = None        # eval: spawn only on tiles of this terrain type
     stagger_start: bool = False          # training: first episodes start at a random time step
     initial_stage: int = 0               # stage the schedule starts in (continuing from weights)
+    # the stage heights h1, h2, h3 (m): each stage's target h_cmd and the 2/3 rule's thresholds
+    # (StageSchedule); None = the robot's (RobotSpec.stage_heights). Why: the wheeled biped's
+    # h2 = 0.60 m lies below its 0.65 m success height, and stage 1's height kernel is wide there
+    # (0.99 of its top at 0.56 m), so stands settled below the success height and stage 2 never
+    # came (docs/sixty_minute_attempts.md, 25th session)
+    stage_heights: tuple[float, float, float] | None = None
     pose_curriculum: bool = False        # training: sample the poses the policy still fails more often
     assist_dropout: float = 0.0          # training: fraction of episodes without any assistance
     # training: each assisted episode gets its own time factor max(0, s - assist_spread * v),
@@ -200,6 +206,10 @@ class TaskConfig:
             bad("restitution_combine", self.restitution_combine, ", ".join(RESTITUTION_COMBINE))
         if self.initial_stage not in (0, 1, 2):
             bad("initial_stage", self.initial_stage, "0, 1, 2")
+        if self.stage_heights is not None and not (
+                len(self.stage_heights) == 3 and 0 < self.stage_heights[0] < self.stage_heights[1]
+                < self.stage_heights[2] <= 2.0):
+            bad("stage_heights", self.stage_heights, "None (the robot's) or three increasing heights in (0, 2] m")
         if not isinstance(self.dr, DomainRandomization):
             bad("dr", self.dr, "a DomainRandomization")
         if not 1 <= self.history <= 50:

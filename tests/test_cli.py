@@ -34,6 +34,7 @@ def cli(*args, timeout=300):
      "adapt_stall = 100 needs schedule 'adaptive', not 'time'"),
     (["train", "--adapt-stall-factor", "1.5"], "adapt-stall-factor 1.5 out of range"),
     (["train", "--adapt-giveback", "1.5"], "adapt-giveback 1.5 out of range"),
+    (["train", "--stage-heights", "0.4,0.3,0.75"], "invalid stage-heights '0.4,0.3,0.75'; valid: H1,H2,H3"),
     (["train", "--adapt-giveback", "0.2", "--iterations", "1"],
      "adapt_giveback = 0.2 needs schedule 'adaptive', not 'time'"),
     (["train", "--symmetry", "mirror"], "valid choices: none, augment"),
@@ -109,6 +110,7 @@ def test_train_flags_map_onto_train_options():
                               "--assist-per-pose", "--force-schedule", "adaptive",
                               "--adapt-statistic", "episode_success", "--adapt-stall", "150",
                               "--adapt-stall-factor", "0.4", "--no-adapt-stall-ceiling", "--adapt-giveback", "0.1",
+                              "--stage-heights", "0.4,0.7,0.75",
                               "--symmetry", "augment", "--symmetry-coef", "0.5"])
     task, ppo = configs_for(baselines.get("ftsr"), "wheeled_biped", "mujoco", "mixed", 8, 10, 0,
                             train_options(args))
@@ -130,3 +132,4 @@ def test_train_flags_map_onto_train_options():
     assert (flat.force.form, flat.force.lift_max) == ("lift", 0.6) and task.force.form == "wrench"
     assert (task.force.adapt_stall, task.force.adapt_stall_factor, task.force.adapt_stall_ceiling) == (150, 0.4, False)
     assert task.force.adapt_giveback == 0.1 and flat.force.adapt_giveback == 1.0
+    assert task.stage_heights == (0.4, 0.7, 0.75) and flat.stage_heights is None

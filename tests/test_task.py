@@ -183,6 +183,27 @@ def test_a_subset_of_poses_is_sampled_alone():
         TaskConfig(pose="front+front")
 
 
+def test_stage_heights_override_sets_targets_and_thresholds():
+    """--stage-heights replaces the robot's h1, h2, h3: the stage's target and the 2/3 rule's
+    thresholds (a lying robot, base ~0.05-0.2 m, is above an h1 of 0.01 m and below the default 0.40)."""
+    def run(heights):
+        t = FallRecoveryTask(TaskConfig(num_envs=4, randomize=False, pose="back", initial_stage=1,
+                                        unactuated_s=0.0, assist="none", stage_heights=heights))
+        for _ in range(50):                              # the spawn drop: down and lying by 1 s
+            t.step(np.zeros((4, 8)))
+        t.end_rollout(1)
+        for _ in range(10):
+            t.step(np.zeros((4, 8)))
+        return t, t.end_rollout(2)
+    t, stats = run(None)
+    assert t.schedule.h_cmd == 0.60 and stats["frac_above_h1"] == 0.0
+    t, stats = run((0.01, 0.70, 0.80))
+    assert t.schedule.h_cmd == 0.70 and t.schedule.heights == (0.01, 0.70, 0.80)
+    assert stats["frac_above_h1"] == 1.0 and stats["frac_above_h2"] == 0.0
+    with pytest.raises(ValueError, match="stage_heights \\(0.6, 0.4, 0.75\\) is not valid"):
+        TaskConfig(stage_heights=(0.6, 0.4, 0.75))
+
+
 def test_initial_stage_and_adaptive_scale_in_the_task():
     t = FallRecoveryTask(TaskConfig(num_envs=4, randomize=False, pose="back", initial_stage=1, episode_s=1.0,
                                     force=ForceGuidanceConfig(schedule="adaptive", adapt_start=0.5)))
