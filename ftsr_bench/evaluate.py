@@ -99,7 +99,8 @@ def eval_config(task_cfg: TaskConfig, backend, terrain, num_envs, seed, pose=Non
                 friction_combine=EVAL_FRICTION_COMBINE,
                 restitution_combine=EVAL_RESTITUTION_COMBINE, dr=None) -> TaskConfig:
     """The evaluation protocol's task: fixed whatever the policy was trained with (standing
-    resets, staggered or shortened episodes, assist dropout, pose curriculum, per-pose help, rise-state starts are all off; the
+    resets, staggered or shortened episodes, assist dropout, pose curriculum, per-pose help, rise-state starts are all off,
+    and the stage heights are the robot's; the
     DR friction and restitution rules are the protocol's, EVAL_FRICTION_COMBINE and
     EVAL_RESTITUTION_COMBINE, by default; the DR ranges are the paper's table unless `dr` is
     given, a diagnostic such as scripts/dr_sensitivity.py)."""
@@ -109,7 +110,7 @@ def eval_config(task_cfg: TaskConfig, backend, terrain, num_envs, seed, pose=Non
         standing_reset=standing, unactuated_s=0.0 if standing else TaskConfig.unactuated_s,
         idle_s=TaskConfig.idle_s, stagger_start=False, assist_dropout=0.0, assist_spread=0.0,
         assist_motor_speed=0.0, pose_curriculum=False, assist_per_pose=False, rise_starts=0.0,
-        rise_start_help_share=1.0,
+        rise_start_help_share=1.0, stage_heights=None,
         fixed_command=None if command is None else (float(command), 0.0, 0.0),
         student_fraction=0.0 if as_teacher else 1.0, randomize=randomize, spawn_type=spawn_type,
         friction_combine=friction_combine, restitution_combine=restitution_combine,

@@ -62,6 +62,8 @@ Training-only options (`TaskConfig`; the evaluation protocol switches them all o
 | force.form       | "wrench" (Eq. 4 at the base) or "lift": reduced gravity, s lift_max of   |
 |                  | every body's weight cancelled at its CoM (force.py)                      |
 | initial_stage    | stage the reward schedule starts in (continuing a staged run)            |
+| stage_heights    | h1, h2, h3 (m) in place of the robot's: each stage's target and the 2/3  |
+|                  | rule's thresholds (StageSchedule)                                        |
 """
 from __future__ import annotations
 

@@ -200,6 +200,8 @@ def test_stage_heights_override_sets_targets_and_thresholds():
     t, stats = run((0.01, 0.70, 0.80))
     assert t.schedule.h_cmd == 0.70 and t.schedule.heights == (0.01, 0.70, 0.80)
     assert stats["frac_above_h1"] == 1.0 and stats["frac_above_h2"] == 0.0
+    from ftsr_bench.evaluate import eval_config
+    assert eval_config(t.cfg, "mujoco", "flat", 2, 0).stage_heights is None   # the protocol: the robot's
     with pytest.raises(ValueError, match="stage_heights \\(0.6, 0.4, 0.75\\) is not valid"):
         TaskConfig(stage_heights=(0.6, 0.4, 0.75))
 
