@@ -162,8 +162,9 @@ class FallRecoveryTask:
         if n_student:
             self.is_student[n - n_student:] = True
         self.rewards = RewardTable(dt=POLICY_DT)
-        self.stage_heights = tuple(cfg.stage_heights) if cfg.stage_heights is not None else sp.stage_heights
-        self.schedule = StageSchedule(self.stage_heights, cfg.force_gate_mg * self.weight,
+        # h1, h2, h3 live in the schedule (TaskConfig.stage_heights, or the robot's)
+        self.schedule = StageSchedule(cfg.stage_heights if cfg.stage_heights is not None else sp.stage_heights,
+                                      cfg.force_gate_mg * self.weight,
                                       allow_regression=cfg.allow_stage_regression,
                                       single_stage=cfg.single_stage,
                                       force_gate_stage1=cfg.force_gate_mg_stage1 * self.weight)
@@ -530,11 +531,11 @@ class FallRecoveryTask:
         # the evaluation's success rule (TaskConfig.episode_success "rose_and_held")
         track_success(self._ep_rose, self._ep_fell_after, self.height, sp.success_height, sp.fall_height)
         # lying idle: trunk on the ground and below h1, for more than idle_s
-        lying = s.trunk_contact & (self.height < self.stage_heights[0])
+        lying = s.trunk_contact & (self.height < self.schedule.heights[0])
         self.idle = np.where(lying, self.idle + 1, 0)
         terminated = self.idle > self.idle_steps
         if c.standing_reset:   # walking warm start: a fall ends the episode at once
-            terminated |= (self.t > self.unactuated_steps) & (self.height < self.stage_heights[0])
+            terminated |= (self.t > self.unactuated_steps) & (self.height < self.schedule.heights[0])
         # a simulation that blew up (non-finite or absurd state) is ended without penalty
         blown = ~np.isfinite(self.height) | (self.height < -1.0) | (self.height > 10.0) | \
             (np.abs(s.joint_vel).max(-1) > 1e3)
@@ -566,7 +567,7 @@ class FallRecoveryTask:
             feet_force_z=fz.sum(-1), weight=self.weight)
         reward, terms = self.rewards.compute(x, stage_arr)
         costs = assist_costs(self.force, self.torque, c.force)
-        h1, h2 = self.stage_heights[0], self.stage_heights[1]
+        h1, h2 = self.schedule.heights[0], self.schedule.heights[1]
         # stage statistics over actuated env-steps only: the unactuated windows (synchronized
         # at the start of training) would otherwise dilute the force gate
         act = (self.t > self.unactuated_steps) & ~self.rise_start   # rise starts say nothing of the rise
