@@ -7,6 +7,7 @@ from backends import BACKENDS
 from robots import ROBOTS
 
 from .force import ForceCurriculumConfig, ForceGuidanceConfig
+from .rewards import TABLE_II
 from .rise_starts import RISE_START_DRAWS
 from .terrain import TERRAIN_NAMES, terrain_types
 
@@ -92,6 +93,11 @@ class TaskConfig:
     # (0.99 of its top at 0.56 m), so stands settled below the success height and stage 2 never
     # came (docs/sixty_minute_attempts.md, 25th session)
     stage_heights: tuple[float, float, float] | None = None
+    # Table II rows replaced: (term, w0, w1, w2), w_p the term's weight in stage p, None = off
+    # in that stage. Why: stage 1 (r^s) has no wheel_force term, and every run that started in
+    # stage 1 learned the rises from the back and the sides but never the one from the front,
+    # which every stage-0 run (wheel_force 4.0) learned first (docs/sixty_minute_attempts.md)
+    reward_weights: tuple[tuple[str, float | None, float | None, float | None], ...] = ()
     pose_curriculum: bool = False        # training: sample the poses the policy still fails more often
     assist_dropout: float = 0.0          # training: fraction of episodes without any assistance
     # training: each assisted episode gets its own time factor max(0, s - assist_spread * v),
@@ -210,6 +216,16 @@ class TaskConfig:
                 len(self.stage_heights) == 3 and 0 < self.stage_heights[0] < self.stage_heights[1]
                 < self.stage_heights[2] <= 2.0):
             bad("stage_heights", self.stage_heights, "None (the robot's) or three increasing heights in (0, 2] m")
+        # a checkpoint's JSON-like config brings the rows back as lists
+        object.__setattr__(self, "reward_weights", tuple(tuple(r) for r in self.reward_weights))
+        names = [r[0] if r else None for r in self.reward_weights]
+        for r in self.reward_weights:
+            if not (len(r) == 4 and r[0] in TABLE_II and all(
+                    w is None or (isinstance(w, (int, float)) and abs(w) < float("inf")) for w in r[1:])):
+                bad("reward_weights", r, f"(term, w0, w1, w2) with a term of {', '.join(TABLE_II)} and "
+                                         "each weight a finite number or None (off in that stage)")
+            if names.count(r[0]) > 1:
+                bad("reward_weights", r, "one row per term")
         if not isinstance(self.dr, DomainRandomization):
             bad("dr", self.dr, "a DomainRandomization")
         if not 1 <= self.history <= 50:

@@ -64,6 +64,7 @@ Training-only options (`TaskConfig`; the evaluation protocol switches them all o
 | initial_stage    | stage the reward schedule starts in (continuing a staged run)            |
 | stage_heights    | h1, h2, h3 (m) in place of the robot's: each stage's target and the 2/3  |
 |                  | rule's thresholds (StageSchedule)                                        |
+| reward_weights   | (term, w0, w1, w2) rows in place of Table II's (None = off in a stage)   |
 """
 from __future__ import annotations
 
@@ -77,7 +78,7 @@ import robots
 from .config import GROUND_FRICTION, GROUND_RESTITUTION, MIRROR_POSES, POSES, TaskConfig
 from .force import AdaptiveScale, ForceCurriculum, assist_costs, assist_wrench, lift_fraction, time_factor
 from .metrics import track_success
-from .rewards import RewardInputs, RewardTable, StageSchedule
+from .rewards import TABLE_II, RewardInputs, RewardTable, StageSchedule
 from .rise_starts import RiseStateBank, pack, state_dim, state_mirror, unpack
 from .rotations import projected_gravity, quat_from_euler, quat_rotate_inverse, yaw_of
 from .symmetry import POLAR, PSEUDO, QUAT, SignedPermutation, grid_mirror, joint_mirror, link_mirror, vectors
@@ -161,7 +162,8 @@ class FallRecoveryTask:
         n_student = int(round(cfg.student_fraction * n))
         if n_student:
             self.is_student[n - n_student:] = True
-        self.rewards = RewardTable(dt=POLICY_DT)
+        # Table II, with TaskConfig.reward_weights' rows in place of its own
+        self.rewards = RewardTable({**TABLE_II, **{r[0]: tuple(r[1:]) for r in cfg.reward_weights}}, dt=POLICY_DT)
         # h1, h2, h3 live in the schedule (TaskConfig.stage_heights, or the robot's)
         self.schedule = StageSchedule(cfg.stage_heights if cfg.stage_heights is not None else sp.stage_heights,
                                       cfg.force_gate_mg * self.weight,

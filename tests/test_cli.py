@@ -35,6 +35,8 @@ def cli(*args, timeout=300):
     (["train", "--adapt-stall-factor", "1.5"], "adapt-stall-factor 1.5 out of range"),
     (["train", "--adapt-giveback", "1.5"], "adapt-giveback 1.5 out of range"),
     (["train", "--stage-heights", "0.4,0.3,0.75"], "invalid stage-heights '0.4,0.3,0.75'; valid: H1,H2,H3"),
+    (["train", "--reward-weight", "wheel=1,2,3"], "invalid reward-weight 'wheel=1,2,3'; valid: TERM=W0,W1,W2"),
+    (["train", "--reward-weight", "no_fly=1,2"], "invalid reward-weight 'no_fly=1,2'; valid: TERM=W0,W1,W2"),
     (["train", "--adapt-giveback", "0.2", "--iterations", "1"],
      "adapt_giveback = 0.2 needs schedule 'adaptive', not 'time'"),
     (["train", "--symmetry", "mirror"], "valid choices: none, augment"),
@@ -111,6 +113,7 @@ def test_train_flags_map_onto_train_options():
                               "--adapt-statistic", "episode_success", "--adapt-stall", "150",
                               "--adapt-stall-factor", "0.4", "--no-adapt-stall-ceiling", "--adapt-giveback", "0.1",
                               "--stage-heights", "0.4,0.7,0.75",
+                              "--reward-weight", "wheel_force=4,2.5,off", "--reward-weight", "no_fly=off,off,-0.2",
                               "--symmetry", "augment", "--symmetry-coef", "0.5"])
     task, ppo = configs_for(baselines.get("ftsr"), "wheeled_biped", "mujoco", "mixed", 8, 10, 0,
                             train_options(args))
@@ -133,3 +136,5 @@ def test_train_flags_map_onto_train_options():
     assert (task.force.adapt_stall, task.force.adapt_stall_factor, task.force.adapt_stall_ceiling) == (150, 0.4, False)
     assert task.force.adapt_giveback == 0.1 and flat.force.adapt_giveback == 1.0
     assert task.stage_heights == (0.4, 0.7, 0.75) and flat.stage_heights is None
+    assert task.reward_weights == (("wheel_force", 4.0, 2.5, None), ("no_fly", None, None, -0.2))
+    assert flat.reward_weights == ()

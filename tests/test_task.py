@@ -500,3 +500,32 @@ def test_episode_success_rule_end_height_or_the_evaluations():
     assert seen["rose_and_held"] == pytest.approx(0.5)        # envs 0 and 2
     with pytest.raises(ValueError, match="episode_success 'final'.*end_height, rose_and_held"):
         TaskConfig(episode_success="final")
+
+
+def test_reward_weights_replace_table_ii_rows():
+    """--reward-weight replaces a Table II row: wheel_force (off in stage 1 by the table) switched
+    on there adds exactly its term to the reward, and 'off' removes orientation's; the other terms
+    and the rest of the step stay the same (same seed, same actions)."""
+    def run(rows):
+        t = FallRecoveryTask(TaskConfig(num_envs=4, randomize=False, pose="front", initial_stage=1,
+                                        unactuated_s=0.0, assist="none", reward_weights=rows))
+        out = [t.step(np.full((4, 8), 0.3 * np.sin(0.1 * k))) for k in range(40)]
+        return t, out
+    t0, base = run(())
+    t1, over = run((("wheel_force", 4.0, 4.0, None), ("orientation", -2.6, None, -10.0)))
+    assert t1.rewards.w[t1.rewards.names.index("wheel_force")].tolist()[1] == 4.0
+    wheel = np.concatenate([o[4]["terms"]["wheel_force"] for o in over])
+    orient = np.concatenate([b[4]["terms"]["orientation"] for b in base])
+    assert np.all(np.concatenate([b[4]["terms"]["wheel_force"] for b in base]) == 0.0) and wheel.max() > 0
+    assert np.all(orient < 0) and np.all(np.concatenate([o[4]["terms"]["orientation"] for o in over]) == 0.0)
+    for b, o in zip(base, over):
+        np.testing.assert_array_equal(b[4]["height"], o[4]["height"])    # same physics
+        np.testing.assert_allclose(o[1], b[1] + o[4]["terms"]["wheel_force"] - b[4]["terms"]["orientation"],
+                                   rtol=1e-12, atol=1e-12)
+    from ftsr_bench.evaluate import eval_config
+    assert eval_config(t1.cfg, "mujoco", "flat", 2, 0).reward_weights == ()   # the protocol: Table II
+    assert TaskConfig(reward_weights=[["no_fly", None, 1, None]]).reward_weights == (("no_fly", None, 1, None),)
+    with pytest.raises(ValueError, match="reward_weights \\('wheel', 1.0, 1.0, 1.0\\) is not valid"):
+        TaskConfig(reward_weights=(("wheel", 1.0, 1.0, 1.0),))
+    with pytest.raises(ValueError, match="one row per term"):
+        TaskConfig(reward_weights=(("no_fly", 1.0, 1.0, 1.0), ("no_fly", 0.0, 0.0, 0.0)))
