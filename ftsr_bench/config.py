@@ -221,7 +221,8 @@ class TaskConfig:
         names = [r[0] if r else None for r in self.reward_weights]
         for r in self.reward_weights:
             if not (len(r) == 4 and r[0] in TABLE_II and all(
-                    w is None or (isinstance(w, (int, float)) and abs(w) < float("inf")) for w in r[1:])):
+                    w is None or (isinstance(w, (int, float)) and not isinstance(w, bool) and abs(w) < float("inf"))
+                    for w in r[1:])):
                 bad("reward_weights", r, f"(term, w0, w1, w2) with a term of {', '.join(TABLE_II)} and "
                                          "each weight a finite number or None (off in that stage)")
             if names.count(r[0]) > 1:

@@ -529,3 +529,6 @@ def test_reward_weights_replace_table_ii_rows():
         TaskConfig(reward_weights=(("wheel", 1.0, 1.0, 1.0),))
     with pytest.raises(ValueError, match="one row per term"):
         TaskConfig(reward_weights=(("no_fly", 1.0, 1.0, 1.0), ("no_fly", 0.0, 0.0, 0.0)))
+    for bad_weight in (float("nan"), float("inf"), True, "1"):   # a bool or a string is not a weight
+        with pytest.raises(ValueError, match="reward_weights"):
+            TaskConfig(reward_weights=(("no_fly", bad_weight, 1.0, 1.0),))
