@@ -163,8 +163,9 @@ def build_parser():
                    help="the stage target heights and the 2/3 rule's thresholds, m (default: the robot's; "
                         "wheeled_biped 0.40,0.60,0.75)")
     t.add_argument("--reward-weight", dest="reward_weights", type=_reward_row, action="append", default=[],
-                   metavar="TERM=W0,W1,W2", help="replace Table II's row of TERM: its weight in stages 0, 1, 2 "
-                                                 "('off' = inactive there); repeat for more terms")
+                   metavar="TERM=W0,W1,W2", help="replace Table II's row of TERM, or weigh a term outside it "
+                                                 "(height_floor): its weight in stages 0, 1, 2 ('off' = inactive "
+                                                 "there); repeat for more terms")
     t.add_argument("--initial-stage", type=_range("initial-stage", 0, 2), default=0,
                    help="stage the reward schedule starts in (when continuing a staged run with --init-from)")
     t.add_argument("--episode-s", type=_range("episode-s", 1.0, 600.0, float), default=None,
@@ -334,16 +335,16 @@ def _heights(text):
 
 
 def _reward_row(text):
-    from .rewards import TABLE_II
+    from .rewards import TERMS
     term, _, ws = text.partition("=")
     try:
         w = tuple(None if v.strip() == "off" else float(v) for v in ws.split(","))
-        ok = term in TABLE_II and len(w) == 3 and all(v is None or abs(v) < float("inf") for v in w)
+        ok = term in TERMS and len(w) == 3 and all(v is None or abs(v) < float("inf") for v in w)
     except ValueError:
         ok = False
     if not ok:
         raise argparse.ArgumentTypeError(f"invalid reward-weight {text!r}; valid: TERM=W0,W1,W2 with TERM one of "
-                                         f"{', '.join(TABLE_II)} and each W a number or 'off'")
+                                         f"{', '.join(TERMS)} and each W a number or 'off'")
     return (term,) + w
 
 

@@ -7,7 +7,7 @@ from backends import BACKENDS
 from robots import ROBOTS
 
 from .force import ForceCurriculumConfig, ForceGuidanceConfig
-from .rewards import TABLE_II
+from .rewards import TERMS
 from .rise_starts import RISE_START_DRAWS
 from .terrain import TERRAIN_NAMES, terrain_types
 
@@ -220,10 +220,10 @@ class TaskConfig:
         object.__setattr__(self, "reward_weights", tuple(tuple(r) for r in self.reward_weights))
         names = [r[0] if r else None for r in self.reward_weights]
         for r in self.reward_weights:
-            if not (len(r) == 4 and r[0] in TABLE_II and all(
+            if not (len(r) == 4 and r[0] in TERMS and all(
                     w is None or (isinstance(w, (int, float)) and not isinstance(w, bool) and abs(w) < float("inf"))
                     for w in r[1:])):
-                bad("reward_weights", r, f"(term, w0, w1, w2) with a term of {', '.join(TABLE_II)} and "
+                bad("reward_weights", r, f"(term, w0, w1, w2) with a term of {', '.join(TERMS)} and "
                                          "each weight a finite number or None (off in that stage)")
             if names.count(r[0]) > 1:
                 bad("reward_weights", r, "one row per term")

@@ -24,6 +24,13 @@ sum_i w_i(p) * term_i * dt (dt = 0.02 s policy step). Kernels are exp(-8.3 err^2
 | no_fly         | 1 if both wheels/feet off the ground (n_nf)       | -2.0    | -       | -0.2    |
 | wheel_force    | exp(-8.3 ((sum f_z - M g) / (M g))^2)             | 4.0     | -       | -       |
 
+A term outside Table II, off unless a `TaskConfig.reward_weights` row weighs it:
+
+| term           | definition                                        | why                          |
+|----------------|---------------------------------------------------|------------------------------|
+| height_floor   | exp(-8.3 (min(h, h1) - h1)^2), h1 = stage 0's     | stage 0's pull off the ground |
+|                | target (StageSchedule.heights[0]), m; 1 above h1  | without holding the base at h1 |
+
 Reading notes (where Table II is ambiguous, the choice made here):
 - `wheel_force` has a positive weight and the text says it *rewards* wheel force approaching
   the weight, so it is the project's usual kernel of the relative error, not a raw square.
@@ -56,6 +63,7 @@ class RewardInputs:
     last_last_action: np.ndarray
     height: np.ndarray          # (N,) m above ground
     h_cmd: np.ndarray           # (N,) stage target height
+    h_floor: np.ndarray         # (N,) stage 0's target height h1 (the height_floor term)
     terminated: np.ndarray      # (N,) bool, lying-idle termination
     feet_y_body: np.ndarray     # (N, 2) left, right foot y in base frame
     leg_left: np.ndarray        # (N, L/2) left leg joints
@@ -86,7 +94,15 @@ TERMS: dict[str, Callable[[RewardInputs], np.ndarray]] = {
     "leg_bias": lambda x: np.linalg.norm(x.leg_left - x.leg_right_mirrored, axis=-1),
     "no_fly": lambda x: (~np.any(x.feet_contact, -1)).astype(np.float64),
     "wheel_force": lambda x: _kernel(((x.feet_force_z - x.weight) / x.weight) ** 2),
+    # Stage 1's kernel around 0.60-0.70 m is nearly flat at a lying base (0.08 at 0.15 m for a
+    # 0.70 m target, slope 0.7 per m; stage 0's 0.40 m target: 0.59, slope 2.5 per m); every
+    # stage-0 run learned the front push-up first, and no stage-1 run but a kneeling one learned
+    # it. This term keeps stage 0's pull from the ground and saturates above h1, so it never
+    # holds the stand down.
+    "height_floor": lambda x: _kernel((np.minimum(x.height, x.h_floor) - x.h_floor) ** 2),
 }
+# terms outside Table II: off unless a reward_weights row weighs them
+EXTRA_TERMS = ("height_floor",)
 
 # Table II weights per stage (r^u, r^s, r^w); None = inactive.
 TABLE_II: dict[str, tuple] = {
@@ -110,7 +126,7 @@ TABLE_II: dict[str, tuple] = {
 
 # HoST-style reward groups (for the multi-critic `host` method).
 REWARD_GROUPS = {
-    "task": ("base_height", "lin_vel", "ang_vel", "termination", "wheel_force"),
+    "task": ("base_height", "lin_vel", "ang_vel", "termination", "wheel_force", "height_floor"),
     "regularization": ("torques", "dof_acc", "dof_vel", "action_rate", "action_smooth", "dof_energy"),
     "style": ("orientation", "dof_pos", "leg_bias", "feet_distance", "no_fly"),
 }

@@ -64,7 +64,8 @@ Training-only options (`TaskConfig`; the evaluation protocol switches them all o
 | initial_stage    | stage the reward schedule starts in (continuing a staged run)            |
 | stage_heights    | h1, h2, h3 (m) in place of the robot's: each stage's target and the 2/3  |
 |                  | rule's thresholds (StageSchedule)                                        |
-| reward_weights   | (term, w0, w1, w2) rows in place of Table II's (None = off in a stage)   |
+| reward_weights   | (term, w0, w1, w2) rows in place of Table II's (None = off in a stage),  |
+|                  | or weighing a term outside it (rewards.EXTRA_TERMS: height_floor)         |
 """
 from __future__ import annotations
 
@@ -562,7 +563,8 @@ class FallRecoveryTask:
             commands=self.commands, proj_gravity=self.proj_g, torque=s.joint_torque, joint_acc=qacc,
             joint_vel=s.joint_vel, joint_pos_leg_err=(s.joint_pos - self.q0)[:, self.leg_idx],
             action=self.action, last_action=self.last_action, last_last_action=self.last_last_action,
-            height=self.height, h_cmd=np.full(n, self.schedule.h_cmd), terminated=terminated,
+            height=self.height, h_cmd=np.full(n, self.schedule.h_cmd), h_floor=np.full(n, self.schedule.heights[0]),
+            terminated=terminated,
             feet_y_body=feet_body[:, :2, 1], leg_left=s.joint_pos[:, self.left_idx],
             leg_right_mirrored=s.joint_pos[:, self.right_idx] * self.mirror,
             feet_contact=np.linalg.norm(s.contact_forces, axis=-1) > CONTACT_THRESHOLD,

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from ftsr_bench.rewards import TABLE_II, TERMS, RewardInputs, RewardTable, StageSchedule
+from ftsr_bench.rewards import EXTRA_TERMS, TABLE_II, TERMS, RewardInputs, RewardTable, StageSchedule
 
 
 def make_inputs(**kw):
@@ -10,7 +10,7 @@ def make_inputs(**kw):
                 proj_gravity=np.array([[0, 0, -1.0]]), torque=np.zeros((n, 8)), joint_acc=np.zeros((n, 8)),
                 joint_vel=np.zeros((n, 8)), joint_pos_leg_err=np.zeros((n, 6)), action=np.zeros((n, 8)),
                 last_action=np.zeros((n, 8)), last_last_action=np.zeros((n, 8)), height=np.array([0.4]),
-                h_cmd=np.array([0.4]), terminated=np.array([False]), feet_y_body=np.array([[0.175, -0.175]]),
+                h_cmd=np.array([0.4]), h_floor=np.array([0.4]), terminated=np.array([False]), feet_y_body=np.array([[0.175, -0.175]]),
                 leg_left=np.zeros((n, 3)), leg_right_mirrored=np.zeros((n, 3)),
                 feet_contact=np.array([[True, True]]), feet_force_z=np.array([271.4]), weight=271.4)
     base.update(kw)
@@ -36,12 +36,20 @@ CASES = {
     "leg_bias": (dict(leg_left=np.array([[0.3, 0.4, 0.0]]), leg_right_mirrored=np.zeros((1, 3))), 0.5),
     "no_fly": (dict(feet_contact=np.array([[False, False]])), 1.0),
     "wheel_force": (dict(feet_force_z=np.array([135.7])), np.exp(-8.3 * 0.25)),
+    "height_floor": (dict(height=np.array([0.15]), h_floor=np.array([0.4])), np.exp(-8.3 * 0.0625)),
 }
 
 
+def test_height_floor_saturates_above_h1():
+    """Stage 0's pull off the ground, without holding the base at h1: 1 at and above h1."""
+    x = make_inputs(height=np.array([0.1, 0.3, 0.4, 0.55, 0.9]), h_floor=np.full(5, 0.4), h_cmd=np.full(5, 0.7))
+    np.testing.assert_allclose(TERMS["height_floor"](x), np.exp(-8.3 * np.array([0.09, 0.01, 0, 0, 0])))
+    assert "height_floor" not in RewardTable().names     # not in Table II: off by default
+
+
 def test_every_term_registered_and_weighted():
-    assert set(TERMS) == set(TABLE_II) == set(CASES)
-    assert len(TERMS) == 16
+    assert set(TERMS) == set(TABLE_II) | set(EXTRA_TERMS) == set(CASES)
+    assert len(TABLE_II) == 16 and not set(TABLE_II) & set(EXTRA_TERMS)
 
 
 @pytest.mark.parametrize("name", sorted(CASES))

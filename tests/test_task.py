@@ -512,16 +512,22 @@ def test_reward_weights_replace_table_ii_rows():
         out = [t.step(np.full((4, 8), 0.3 * np.sin(0.1 * k))) for k in range(40)]
         return t, out
     t0, base = run(())
-    t1, over = run((("wheel_force", 4.0, 4.0, None), ("orientation", -2.6, None, -10.0)))
+    t1, over = run((("wheel_force", 4.0, 4.0, None), ("orientation", -2.6, None, -10.0),
+                    ("height_floor", None, 2.0, None)))
     assert t1.rewards.w[t1.rewards.names.index("wheel_force")].tolist()[1] == 4.0
+    assert "height_floor" not in t0.rewards.names     # outside Table II: off without a row
     wheel = np.concatenate([o[4]["terms"]["wheel_force"] for o in over])
     orient = np.concatenate([b[4]["terms"]["orientation"] for b in base])
     assert np.all(np.concatenate([b[4]["terms"]["wheel_force"] for b in base]) == 0.0) and wheel.max() > 0
     assert np.all(orient < 0) and np.all(np.concatenate([o[4]["terms"]["orientation"] for o in over]) == 0.0)
+    h1 = t1.schedule.heights[0]
     for b, o in zip(base, over):
         np.testing.assert_array_equal(b[4]["height"], o[4]["height"])    # same physics
-        np.testing.assert_allclose(o[1], b[1] + o[4]["terms"]["wheel_force"] - b[4]["terms"]["orientation"],
-                                   rtol=1e-12, atol=1e-12)
+        # stage 0's target pull, saturating at 1 above h1 (rewards.TERMS["height_floor"])
+        floor = 2.0 * 0.02 * np.exp(-8.3 * (np.minimum(o[4]["height"], h1) - h1) ** 2)
+        np.testing.assert_allclose(o[4]["terms"]["height_floor"], floor, rtol=1e-12)
+        np.testing.assert_allclose(o[1], b[1] + o[4]["terms"]["wheel_force"] - b[4]["terms"]["orientation"]
+                                   + floor, rtol=1e-12, atol=1e-12)
     from ftsr_bench.evaluate import eval_config
     assert eval_config(t1.cfg, "mujoco", "flat", 2, 0).reward_weights == ()   # the protocol: Table II
     assert TaskConfig(reward_weights=[["no_fly", None, 1, None]]).reward_weights == (("no_fly", None, 1, None),)
