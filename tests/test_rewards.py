@@ -10,7 +10,8 @@ def make_inputs(**kw):
                 proj_gravity=np.array([[0, 0, -1.0]]), torque=np.zeros((n, 8)), joint_acc=np.zeros((n, 8)),
                 joint_vel=np.zeros((n, 8)), joint_pos_leg_err=np.zeros((n, 6)), action=np.zeros((n, 8)),
                 last_action=np.zeros((n, 8)), last_last_action=np.zeros((n, 8)), height=np.array([0.4]),
-                h_cmd=np.array([0.4]), h_floor=np.array([0.4]), terminated=np.array([False]), feet_y_body=np.array([[0.175, -0.175]]),
+                h_cmd=np.array([0.4]), h_floor=np.array([0.4]), terminated=np.array([False]),
+                feet_y_body=np.array([[0.175, -0.175]]),
                 leg_left=np.zeros((n, 3)), leg_right_mirrored=np.zeros((n, 3)),
                 feet_contact=np.array([[True, True]]), feet_force_z=np.array([271.4]), weight=271.4)
     base.update(kw)
