@@ -166,6 +166,9 @@ def build_parser():
                    metavar="TERM=W0,W1,W2", help="replace Table II's row of TERM, or weigh a term outside it "
                                                  "(height_floor): its weight in stages 0, 1, 2 ('off' = inactive "
                                                  "there); repeat for more terms")
+    t.add_argument("--reward-poses", dest="reward_poses", type=_reward_poses, action="append", default=[],
+                   metavar="TERM=POSE[,POSE...]", help="TERM counts only in episodes that started from these "
+                                                        "fallen poses (0 elsewhere); repeat for more terms")
     t.add_argument("--initial-stage", type=_range("initial-stage", 0, 2), default=0,
                    help="stage the reward schedule starts in (when continuing a staged run with --init-from)")
     t.add_argument("--episode-s", type=_range("episode-s", 1.0, 600.0, float), default=None,
@@ -346,6 +349,17 @@ def _reward_row(text):
         raise argparse.ArgumentTypeError(f"invalid reward-weight {text!r}; valid: TERM=W0,W1,W2 with TERM one of "
                                          f"{', '.join(TERMS)} and each W a number or 'off'")
     return (term,) + w
+
+
+def _reward_poses(text):
+    from .config import POSES
+    from .rewards import TERMS
+    term, _, ps = text.partition("=")
+    poses = tuple(p.strip() for p in ps.split(","))
+    if not (term in TERMS and poses and set(poses) <= set(POSES) and len(set(poses)) == len(poses)):
+        raise argparse.ArgumentTypeError(f"invalid reward-poses {text!r}; valid: TERM=POSE[,POSE...] with TERM one "
+                                         f"of {', '.join(TERMS)} and distinct poses of {', '.join(POSES)}")
+    return (term, poses)
 
 
 def train_options(args):

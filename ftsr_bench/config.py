@@ -98,6 +98,10 @@ class TaskConfig:
     # stage 1 learned the rises from the back and the sides but never the one from the front,
     # which every stage-0 run (wheel_force 4.0) learned first (docs/sixty_minute_attempts.md)
     reward_weights: tuple[tuple[str, float | None, float | None, float | None], ...] = ()
+    # (term, poses): the term counts only in episodes that started from one of these fallen
+    # poses (0 elsewhere). Why: stage 0's pull off the ground in stage 1 brought back the front
+    # pose's assisted success and cost the back's (docs/sixty_minute_attempts.md)
+    reward_poses: tuple[tuple[str, tuple[str, ...]], ...] = ()
     pose_curriculum: bool = False        # training: sample the poses the policy still fails more often
     assist_dropout: float = 0.0          # training: fraction of episodes without any assistance
     # training: each assisted episode gets its own time factor max(0, s - assist_spread * v),
@@ -227,6 +231,15 @@ class TaskConfig:
                                          "each weight a finite number or None (off in that stage)")
             if names.count(r[0]) > 1:
                 bad("reward_weights", r, "one row per term")
+        object.__setattr__(self, "reward_poses", tuple((r[0], tuple(r[1])) if len(r) == 2 and not isinstance(r[1], str)
+                                                       else tuple(r) for r in self.reward_poses))
+        for r in self.reward_poses:
+            if not (len(r) == 2 and r[0] in TERMS and len(r[1]) > 0 and set(r[1]) <= set(POSES)
+                    and len(set(r[1])) == len(r[1])):
+                bad("reward_poses", r, f"(term, poses) with a term of {', '.join(TERMS)} and poses distinct ones "
+                                       f"of {', '.join(POSES)}")
+            if [q[0] for q in self.reward_poses].count(r[0]) > 1:
+                bad("reward_poses", r, "one row per term")
         if not isinstance(self.dr, DomainRandomization):
             bad("dr", self.dr, "a DomainRandomization")
         if not 1 <= self.history <= 50:

@@ -110,7 +110,7 @@ def eval_config(task_cfg: TaskConfig, backend, terrain, num_envs, seed, pose=Non
         standing_reset=standing, unactuated_s=0.0 if standing else TaskConfig.unactuated_s,
         idle_s=TaskConfig.idle_s, stagger_start=False, assist_dropout=0.0, assist_spread=0.0,
         assist_motor_speed=0.0, pose_curriculum=False, assist_per_pose=False, rise_starts=0.0,
-        rise_start_help_share=1.0, stage_heights=None, reward_weights=(),
+        rise_start_help_share=1.0, stage_heights=None, reward_weights=(), reward_poses=(),
         fixed_command=None if command is None else (float(command), 0.0, 0.0),
         student_fraction=0.0 if as_teacher else 1.0, randomize=randomize, spawn_type=spawn_type,
         friction_combine=friction_combine, restitution_combine=restitution_combine,

@@ -66,6 +66,7 @@ Training-only options (`TaskConfig`; the evaluation protocol switches them all o
 |                  | rule's thresholds (StageSchedule)                                        |
 | reward_weights   | (term, w0, w1, w2) rows in place of Table II's (None = off in a stage),  |
 |                  | or weighing a term outside it (rewards.EXTRA_TERMS: height_floor)         |
+| reward_poses     | (term, poses) rows: the term counts only in episodes from those poses    |
 """
 from __future__ import annotations
 
@@ -570,6 +571,11 @@ class FallRecoveryTask:
             feet_contact=np.linalg.norm(s.contact_forces, axis=-1) > CONTACT_THRESHOLD,
             feet_force_z=fz.sum(-1), weight=self.weight)
         reward, terms = self.rewards.compute(x, stage_arr)
+        for term, poses in c.reward_poses:       # a term kept to episodes from some poses
+            if term in terms:
+                elsewhere = ~np.isin(self.pose_idx, [POSES.index(p) for p in poses])
+                reward = reward - np.where(elsewhere, terms[term], 0.0)
+                terms[term] = np.where(elsewhere, 0.0, terms[term])
         costs = assist_costs(self.force, self.torque, c.force)
         h1, h2 = self.schedule.heights[0], self.schedule.heights[1]
         # stage statistics over actuated env-steps only: the unactuated windows (synchronized

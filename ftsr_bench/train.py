@@ -49,6 +49,7 @@ class TrainOptions:
     initial_stage: int = 0
     stage_heights: tuple[float, float, float] | None = None  # h1, h2, h3 (TaskConfig.stage_heights; None = the robot's)
     reward_weights: tuple = ()            # (term, w0, w1, w2) rows in place of Table II's (TaskConfig.reward_weights)
+    reward_poses: tuple = ()              # (term, poses) rows: a term only in episodes from those poses (TaskConfig)
     episode_s: float | None = None        # training episode length (the lying-idle limit stays 10 s)
     pose_curriculum: bool = False
     assist_dropout: float = 0.0
@@ -101,7 +102,8 @@ def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
     curriculum = ForceCurriculumConfig(f_start=round(0.6 * mass * 9.81, 1), success_height=spec.success_height)
     task_kw = dict(robot=robot, backend=backend, terrain=terrain, num_envs=num_envs, seed=seed,
                    force=force, curriculum=curriculum, stagger_start=True,
-                   initial_stage=o.initial_stage, stage_heights=o.stage_heights, reward_weights=o.reward_weights, pose_curriculum=o.pose_curriculum,
+                   initial_stage=o.initial_stage, stage_heights=o.stage_heights, reward_weights=o.reward_weights,
+                   reward_poses=o.reward_poses, pose_curriculum=o.pose_curriculum,
                    assist_dropout=o.assist_dropout, assist_spread=o.assist_spread,
                    assist_per_pose=o.assist_per_pose,
                    assist_motor_speed=o.assist_motor_speed, assist_observed=o.assist_observed,

@@ -37,6 +37,8 @@ def cli(*args, timeout=300):
     (["train", "--stage-heights", "0.4,0.3,0.75"], "invalid stage-heights '0.4,0.3,0.75'; valid: H1,H2,H3"),
     (["train", "--reward-weight", "wheel=1,2,3"], "invalid reward-weight 'wheel=1,2,3'; valid: TERM=W0,W1,W2"),
     (["train", "--reward-weight", "no_fly=1,2"], "invalid reward-weight 'no_fly=1,2'; valid: TERM=W0,W1,W2"),
+    (["train", "--reward-poses", "height_floor=front,top"],
+     "invalid reward-poses 'height_floor=front,top'; valid: TERM=POSE[,POSE...]"),
     (["train", "--adapt-giveback", "0.2", "--iterations", "1"],
      "adapt_giveback = 0.2 needs schedule 'adaptive', not 'time'"),
     (["train", "--symmetry", "mirror"], "valid choices: none, augment"),
@@ -114,6 +116,7 @@ def test_train_flags_map_onto_train_options():
                               "--adapt-stall-factor", "0.4", "--no-adapt-stall-ceiling", "--adapt-giveback", "0.1",
                               "--stage-heights", "0.4,0.7,0.75",
                               "--reward-weight", "wheel_force=4,2.5,off", "--reward-weight", "no_fly=off,off,-0.2",
+                              "--reward-poses", "height_floor=front,left",
                               "--symmetry", "augment", "--symmetry-coef", "0.5"])
     task, ppo = configs_for(baselines.get("ftsr"), "wheeled_biped", "mujoco", "mixed", 8, 10, 0,
                             train_options(args))
@@ -138,3 +141,4 @@ def test_train_flags_map_onto_train_options():
     assert task.stage_heights == (0.4, 0.7, 0.75) and flat.stage_heights is None
     assert task.reward_weights == (("wheel_force", 4.0, 2.5, None), ("no_fly", None, None, -0.2))
     assert flat.reward_weights == ()
+    assert task.reward_poses == (("height_floor", ("front", "left")),) and flat.reward_poses == ()

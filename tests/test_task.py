@@ -6,7 +6,7 @@ import pytest
 import torch
 
 import ftsr_bench
-from ftsr_bench.config import TaskConfig
+from ftsr_bench.config import POSES, TaskConfig
 from ftsr_bench.force import ForceGuidanceConfig
 from ftsr_bench.task import FallRecoveryTask
 
@@ -500,6 +500,30 @@ def test_episode_success_rule_end_height_or_the_evaluations():
     assert seen["rose_and_held"] == pytest.approx(0.5)        # envs 0 and 2
     with pytest.raises(ValueError, match="episode_success 'final'.*end_height, rose_and_held"):
         TaskConfig(episode_success="final")
+
+
+def test_reward_poses_keep_a_term_to_some_poses():
+    """--reward-poses: height_floor weighed in stage 1 but kept to episodes from the front pose is
+    exactly 0 in the others' envs and unchanged in the front's; the reward differs by that alone."""
+    rows = (("height_floor", None, 4.0, None),)
+    def run(poses):
+        t = FallRecoveryTask(TaskConfig(num_envs=8, randomize=False, initial_stage=1, unactuated_s=0.0,
+                                        balanced_poses=True, assist="none", reward_weights=rows,
+                                        reward_poses=poses))
+        return t, [t.step(np.full((8, 8), 0.3 * np.sin(0.1 * k))) for k in range(30)]
+    t_all, every = run(())
+    t_front, front = run((("height_floor", ("front",)),))
+    is_front = t_front.pose_idx == POSES.index("front")
+    assert 0 < is_front.sum() < 8 and np.array_equal(t_all.pose_idx, t_front.pose_idx)
+    for a, f in zip(every, front):
+        np.testing.assert_array_equal(a[4]["height"], f[4]["height"])      # same physics
+        hf_all, hf_front = a[4]["terms"]["height_floor"], f[4]["terms"]["height_floor"]
+        assert np.all(hf_all > 0) and np.all(hf_front[~is_front] == 0.0)
+        np.testing.assert_array_equal(hf_front[is_front], hf_all[is_front])
+        np.testing.assert_allclose(f[1], a[1] - np.where(is_front, 0.0, hf_all), rtol=1e-12, atol=1e-12)
+    with pytest.raises(ValueError, match="reward_poses .* is not valid"):
+        TaskConfig(reward_poses=(("height_floor", ("top",)),))
+    assert TaskConfig(reward_poses=[["no_fly", ["back"]]]).reward_poses == (("no_fly", ("back",)),)
 
 
 def test_reward_weights_replace_table_ii_rows():
