@@ -521,6 +521,8 @@ def test_reward_poses_keep_a_term_to_some_poses():
         assert np.all(hf_all > 0) and np.all(hf_front[~is_front] == 0.0)
         np.testing.assert_array_equal(hf_front[is_front], hf_all[is_front])
         np.testing.assert_allclose(f[1], a[1] - np.where(is_front, 0.0, hf_all), rtol=1e-12, atol=1e-12)
+    from ftsr_bench.evaluate import eval_config
+    assert eval_config(t_front.cfg, "mujoco", "flat", 2, 0).reward_poses == ()   # the protocol: every term everywhere
     with pytest.raises(ValueError, match="reward_poses .* is not valid"):
         TaskConfig(reward_poses=(("height_floor", ("top",)),))
     assert TaskConfig(reward_poses=[["no_fly", ["back"]]]).reward_poses == (("no_fly", ("back",)),)
