@@ -233,12 +233,13 @@ class TaskConfig:
                 bad("reward_weights", r, "one row per term")
         object.__setattr__(self, "reward_poses", tuple((r[0], tuple(r[1])) if len(r) == 2 and not isinstance(r[1], str)
                                                        else tuple(r) for r in self.reward_poses))
+        pose_terms = [r[0] if r else None for r in self.reward_poses]
         for r in self.reward_poses:
             if not (len(r) == 2 and r[0] in TERMS and len(r[1]) > 0 and set(r[1]) <= set(POSES)
                     and len(set(r[1])) == len(r[1])):
                 bad("reward_poses", r, f"(term, poses) with a term of {', '.join(TERMS)} and poses distinct ones "
                                        f"of {', '.join(POSES)}")
-            if [q[0] for q in self.reward_poses].count(r[0]) > 1:
+            if pose_terms.count(r[0]) > 1:
                 bad("reward_poses", r, "one row per term")
         if not isinstance(self.dr, DomainRandomization):
             bad("dr", self.dr, "a DomainRandomization")

@@ -133,9 +133,12 @@ REWARD_GROUPS = {
 
 
 class RewardTable:
-    """Explicitly registered terms with per-stage weights."""
+    """Explicitly registered terms with per-stage weights, and optionally per fallen pose:
+    `pose_masks` maps a term to a boolean array over pose indices (False = off in the episodes
+    from that pose, TaskConfig.reward_poses)."""
 
-    def __init__(self, weights: dict[str, tuple] | None = None, dt: float = 0.02):
+    def __init__(self, weights: dict[str, tuple] | None = None, dt: float = 0.02,
+                 pose_masks: dict[str, np.ndarray] | None = None):
         weights = dict(TABLE_II if weights is None else weights)
         unknown = set(weights) - set(TERMS)
         if unknown:
@@ -143,13 +146,18 @@ class RewardTable:
         self.names = tuple(weights)
         self.dt = dt
         self.w = np.array([[np.nan if v is None else v for v in weights[n]] for n in self.names])
+        self.pose_masks = {k: np.asarray(v, dtype=bool) for k, v in (pose_masks or {}).items()}
 
-    def compute(self, x: RewardInputs, stage: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """Total reward (N,) and each weighted term (N,) for stages (N,) int."""
+    def compute(self, x: RewardInputs, stage: np.ndarray,
+                pose: np.ndarray | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Total reward (N,) and each weighted term (N,) for stages (N,) int and, where a term
+        has a pose mask, the episodes' fallen poses (N,) int."""
         terms = {}
         total = np.zeros(len(x.height))
         for i, name in enumerate(self.names):
             w = self.w[i][stage]
+            if name in self.pose_masks:
+                w = np.where(self.pose_masks[name][pose], w, np.nan)
             active = ~np.isnan(w)
             if not np.any(active):
                 terms[name] = np.zeros_like(total)

@@ -165,7 +165,8 @@ class FallRecoveryTask:
         if n_student:
             self.is_student[n - n_student:] = True
         # Table II, with TaskConfig.reward_weights' rows in place of its own
-        self.rewards = RewardTable({**TABLE_II, **{r[0]: tuple(r[1:]) for r in cfg.reward_weights}}, dt=POLICY_DT)
+        self.rewards = RewardTable({**TABLE_II, **{r[0]: tuple(r[1:]) for r in cfg.reward_weights}}, dt=POLICY_DT,
+                                   pose_masks={t: np.isin(POSES, ps) for t, ps in cfg.reward_poses})
         # h1, h2, h3 live in the schedule (TaskConfig.stage_heights, or the robot's)
         self.schedule = StageSchedule(cfg.stage_heights if cfg.stage_heights is not None else sp.stage_heights,
                                       cfg.force_gate_mg * self.weight,
@@ -570,12 +571,7 @@ class FallRecoveryTask:
             leg_right_mirrored=s.joint_pos[:, self.right_idx] * self.mirror,
             feet_contact=np.linalg.norm(s.contact_forces, axis=-1) > CONTACT_THRESHOLD,
             feet_force_z=fz.sum(-1), weight=self.weight)
-        reward, terms = self.rewards.compute(x, stage_arr)
-        for term, poses in c.reward_poses:       # a term kept to episodes from some poses
-            if term in terms:
-                elsewhere = ~np.isin(self.pose_idx, [POSES.index(p) for p in poses])
-                reward = reward - np.where(elsewhere, terms[term], 0.0)
-                terms[term] = np.where(elsewhere, 0.0, terms[term])
+        reward, terms = self.rewards.compute(x, stage_arr, self.pose_idx)
         costs = assist_costs(self.force, self.torque, c.force)
         h1, h2 = self.schedule.heights[0], self.schedule.heights[1]
         # stage statistics over actuated env-steps only: the unactuated windows (synchronized
