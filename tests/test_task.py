@@ -7,6 +7,7 @@ import torch
 
 import ftsr_bench
 from ftsr_bench.config import POSES, TaskConfig
+from ftsr_bench.evaluate import eval_config
 from ftsr_bench.force import ForceGuidanceConfig
 from ftsr_bench.task import FallRecoveryTask
 
@@ -200,7 +201,6 @@ def test_stage_heights_override_sets_targets_and_thresholds():
     t, stats = run((0.01, 0.70, 0.80))
     assert t.schedule.h_cmd == 0.70 and t.schedule.heights == (0.01, 0.70, 0.80)
     assert stats["frac_above_h1"] == 1.0 and stats["frac_above_h2"] == 0.0
-    from ftsr_bench.evaluate import eval_config
     assert eval_config(t.cfg, "mujoco", "flat", 2, 0).stage_heights is None   # the protocol: the robot's
     with pytest.raises(ValueError, match="stage_heights \\(0.6, 0.4, 0.75\\) is not valid"):
         TaskConfig(stage_heights=(0.6, 0.4, 0.75))
@@ -441,7 +441,6 @@ def test_dr_ranges_are_part_of_the_task_config_and_the_protocol_resets_them():
     """`TaskConfig.dr` is what `_reset` samples (a narrowed friction range reaches every contact);
     the evaluation protocol puts the paper's table back unless a diagnostic passes its own."""
     from ftsr_bench.config import DomainRandomization
-    from ftsr_bench.evaluate import eval_config
     narrow = DomainRandomization(friction=(0.5, 0.5))
     task = FallRecoveryTask(TaskConfig(num_envs=8, dr=narrow))
     fr = task.backend.batch.expanded("geom_friction")[:, task.backend.robot_geoms[0], 0]
@@ -461,7 +460,6 @@ def test_dr_ranges_are_part_of_the_task_config_and_the_protocol_resets_them():
 def test_evaluation_crosses_every_pose_with_every_terrain_level():
     """Evaluation cycles the poses over the env index; spawning blocks of four envs per tile
     puts every pose on every slope level (before, pose k only ever met level k)."""
-    from ftsr_bench.evaluate import eval_config
     cfg = eval_config(TaskConfig(terrain="slope"), "mujoco", "slope", 32, 0, spawn_type="slope")
     task = FallRecoveryTask(cfg)
     try:
@@ -521,7 +519,6 @@ def test_reward_poses_keep_a_term_to_some_poses():
         assert np.all(hf_all > 0) and np.all(hf_front[~is_front] == 0.0)
         np.testing.assert_array_equal(hf_front[is_front], hf_all[is_front])
         np.testing.assert_allclose(f[1], a[1] - np.where(is_front, 0.0, hf_all), rtol=1e-12, atol=1e-12)
-    from ftsr_bench.evaluate import eval_config
     assert eval_config(t_front.cfg, "mujoco", "flat", 2, 0).reward_poses == ()   # the protocol: every term everywhere
     with pytest.raises(ValueError, match="reward_poses .* is not valid"):
         TaskConfig(reward_poses=(("height_floor", ("top",)),))
@@ -554,7 +551,6 @@ def test_reward_weights_replace_table_ii_rows():
         np.testing.assert_allclose(o[4]["terms"]["height_floor"], floor, rtol=1e-12)
         np.testing.assert_allclose(o[1], b[1] + o[4]["terms"]["wheel_force"] - b[4]["terms"]["orientation"]
                                    + floor, rtol=1e-12, atol=1e-12)
-    from ftsr_bench.evaluate import eval_config
     assert eval_config(t1.cfg, "mujoco", "flat", 2, 0).reward_weights == ()   # the protocol: Table II
     assert TaskConfig(reward_weights=[["no_fly", None, 1, None]]).reward_weights == (("no_fly", None, 1, None),)
     with pytest.raises(ValueError, match="reward_weights \\('wheel', 1.0, 1.0, 1.0\\) is not valid"):
