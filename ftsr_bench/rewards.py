@@ -152,6 +152,8 @@ class RewardTable:
                 pose: np.ndarray | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Total reward (N,) and each weighted term (N,) for stages (N,) int and, where a term
         has a pose mask, the episodes' fallen poses (N,) int."""
+        if self.pose_masks and pose is None:   # a mask indexed by None would broadcast to a wrong shape
+            raise ValueError(f"pose masks for {', '.join(self.pose_masks)} need the episodes' poses")
         terms = {}
         total = np.zeros(len(x.height))
         for i, name in enumerate(self.names):

@@ -72,6 +72,20 @@ def test_weights_per_stage_and_dt():
     assert np.isclose(t2["lin_vel"][0], 7.0 * 0.02) and t2["wheel_force"][0] == 0.0
 
 
+
+def test_pose_mask_turns_a_term_off_in_other_poses():
+    table = RewardTable(dt=0.02, pose_masks={"orientation": np.array([True, False, False, False])})
+    x = make_inputs(proj_gravity=np.array([[0.6, 0.0, -0.8]]))
+    plain_total, plain = RewardTable(dt=0.02).compute(x, np.array([0]))
+    kept_total, kept = table.compute(x, np.array([0]), np.array([0]))       # pose 0: the mask keeps it
+    off_total, off = table.compute(x, np.array([0]), np.array([1]))         # pose 1: off
+    assert np.isclose(kept["orientation"][0], -2.6 * 0.6 * 0.02) and off["orientation"][0] == 0.0
+    np.testing.assert_allclose(kept_total, plain_total, rtol=1e-12)
+    np.testing.assert_allclose(off_total, plain_total - plain["orientation"], rtol=1e-12)
+    with pytest.raises(ValueError, match="orientation need the episodes' poses"):
+        table.compute(x, np.array([0]))
+
+
 def test_stage_schedule_two_thirds_rule():
     s = StageSchedule((0.4, 0.6, 0.75), force_gate=95.0, smoothing=1.0)   # no smoothing
     assert s.stage == 0 and s.h_cmd == 0.4
