@@ -48,6 +48,15 @@ def _terrain(s):
     return s
 
 
+def _backends(s):
+    from backends import BACKENDS
+    names = tuple(s.split(","))
+    if any(n not in BACKENDS for n in names) or len(set(names)) != len(names):
+        raise argparse.ArgumentTypeError(f"invalid eval-backends {s!r}; valid: distinct names among "
+                                         f"{', '.join(BACKENDS)}, comma-separated")
+    return names
+
+
 def _choice(name, choices):
     def parse(s):
         if s not in choices:
@@ -240,6 +249,9 @@ def build_parser():
     t.add_argument("--eval-seed", type=_range("eval-seed", 0, 2**31 - 1), default=1234)
     t.add_argument("--eval-terrain", type=_terrain, default="flat",
                    help="terrain of the --eval-every evaluations (default flat, the headline figure)")
+    t.add_argument("--eval-backends", type=_backends, default=None, metavar="B[,B]",
+                   help="backends of the --eval-every evaluations, one eval.csv row each (default: the training "
+                        "backend; mujoco,pybullet adds the sim-to-sim figure over training)")
 
     e = sub.add_parser("eval", help="evaluate a checkpoint (no assist, all four poses)")
     e.add_argument("--checkpoint", required=True)
@@ -385,7 +397,7 @@ def train_from_args(args, adjust_task=None):
     return train(method, task_cfg, ppo_cfg, args.iterations, Path(out), args.seed, args.resume, args.init_from,
                  args.checkpoint_every, args.keep_every, progress=not args.no_progress, reset_std=args.reset_std,
                  eval_every=args.eval_every, eval_episodes=args.eval_episodes, eval_seed=args.eval_seed,
-                 eval_terrain=args.eval_terrain)
+                 eval_terrain=args.eval_terrain, eval_backends=args.eval_backends)
 
 
 def _dispatch(args):

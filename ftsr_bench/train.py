@@ -10,6 +10,7 @@ from pathlib import Path
 
 import torch
 
+import backends
 import robots
 
 from . import checkpoint
@@ -211,37 +212,54 @@ class Logger:
 class PeriodicEval:
     """The evaluation protocol (`evaluate.evaluate`: no assist, all four poses, the deployable
     policy, deterministic) run on the learner's current policy when called (`train` calls it
-    every `eval_every` iterations), one row per run in `eval.csv` (iteration, env steps, training
-    minutes, success, per pose, the terrain evaluated on). Training statistics do not show it:
-    the assisted population can look steady while the unassisted deterministic policy collapses."""
+    every `eval_every` iterations), one row per backend evaluated in `eval.csv` (iteration, env
+    steps, training minutes, success, per pose, the terrain and backend evaluated on, and the
+    motion metrics E_feet, E_smth, E_engy). Training statistics do not show it: the assisted
+    population can look steady while the unassisted deterministic policy collapses. Why another
+    backend: a MuJoCo-trained run held 94-98 % on the MuJoCo protocol at iterations 2,000-2,200
+    while its PyBullet success fell from 94.5 % to 3 % between 2,100 and 2,200, its standing
+    grown jittery (README, "The 60-minute bar")."""
 
-    FIELDS = ("iteration", "total_steps", "train_minutes", "success_rate", *POSES, "terrain")
+    FIELDS = ("iteration", "total_steps", "train_minutes", "success_rate", *POSES, "terrain", "backend",
+              "e_feet", "e_smth", "e_engy")
 
     def __init__(self, out: Path, method, task_cfg: TaskConfig, episodes: int, seed: int,
-                 terrain: str, resume: bool, start_iteration: int):
+                 terrain: str, resume: bool, start_iteration: int, eval_backends: tuple[str, ...] | None = None):
         self.path, self.method, self.task_cfg = out / "eval.csv", method, task_cfg
         self.episodes, self.seed, self.terrain = episodes, seed, terrain
+        self.backends = tuple(eval_backends) if eval_backends else (task_cfg.backend,)
         self.rows = []   # as written, without the header
         if resume and self.path.exists():   # keep the rows up to the checkpoint resumed from
-            # rows written before the terrain column existed were all on flat ground
-            _, kept = _rows_up_to(self.path, start_iteration)
-            self.rows = [r + ["flat"] * (len(self.FIELDS) - len(r)) for r in kept]
+            header, kept = _rows_up_to(self.path, start_iteration)
+            self.rows = [self._widen(dict(zip(header, r))) for r in kept]
         write_csv(self.path, [self.FIELDS, *self.rows])
 
-    def __call__(self, learner, train_time_s: float) -> dict:
+    def _widen(self, old: dict) -> list:
+        """A row written by an older version in this layout: rows before the terrain column were
+        all on flat ground, rows before the backend column on the training backend; motion
+        metrics they did not record stay empty."""
+        fill = {"terrain": "flat", "backend": self.task_cfg.backend}
+        return [old.get(k, fill.get(k, "")) for k in self.FIELDS]
+
+    def __call__(self, learner, train_time_s: float) -> list[dict]:
+        """Evaluates on each backend; returns the rows written, in `backends` order."""
         from .evaluate import evaluate
         policy = learner.policy
         if next(policy.parameters()).device.type != "cpu":   # the evaluation's tensors are numpy/CPU
             import copy
             policy = copy.deepcopy(policy).cpu()
-        res = evaluate(policy, self.task_cfg, self.task_cfg.backend, self.terrain, self.episodes, self.seed,
-                       num_envs=self.episodes, as_teacher=self.method.eval_as_teacher)
-        row = {"iteration": learner.iteration, "total_steps": learner.total_steps,
-               "train_minutes": round(train_time_s / 60, 2), "success_rate": res["success_rate"],
-               **{p: res["per_pose_success"].get(p, "") for p in POSES}, "terrain": self.terrain}
-        self.rows.append([row[k] for k in self.FIELDS])
+        out = []
+        for backend in self.backends:
+            res = evaluate(policy, self.task_cfg, backend, self.terrain, self.episodes, self.seed,
+                           num_envs=self.episodes, as_teacher=self.method.eval_as_teacher)
+            row = {"iteration": learner.iteration, "total_steps": learner.total_steps,
+                   "train_minutes": round(train_time_s / 60, 2), "success_rate": res["success_rate"],
+                   **{p: res["per_pose_success"].get(p, "") for p in POSES}, "terrain": self.terrain,
+                   "backend": backend, **{k: round(float(res[k]), 4) for k in ("e_feet", "e_smth", "e_engy")}}
+            self.rows.append([row[k] for k in self.FIELDS])
+            out.append(row)
         write_csv(self.path, [self.FIELDS, *self.rows])
-        return row
+        return out
 
 
 # above this initial learning rate a warm start's first update is warned about (measured: 1e-3
@@ -252,16 +270,23 @@ WARM_START_LR_WARN = 3e-4
 def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, resume: bool = False,
           init_from: str | None = None, checkpoint_every: int = 50, keep_every: int = 100,
           progress: bool = True, log=print, reset_std: float | tuple[float, ...] | None = None, eval_every: int = 0,
-          eval_episodes: int = 100, eval_seed: int = 1234, eval_terrain: str = "flat"):
+          eval_episodes: int = 100, eval_seed: int = 1234, eval_terrain: str = "flat",
+          eval_backends: tuple[str, ...] | None = None):
     """reset_std (with init_from): start the policy's exploration std at this value instead of
     the source's (the std is a trained parameter; a lower one makes training rollouts closer to
     the deterministic policy that is evaluated); one value for every joint or one per joint, in
     the action order. eval_every > 0: the evaluation protocol on the
     current policy every that many iterations (`PeriodicEval`, `eval.csv`; its time is not
-    counted as training time)."""
+    counted as training time), on each of `eval_backends` (default: the training backend), e.g.
+    ("mujoco", "pybullet") for the sim-to-sim figure over training."""
     if eval_every < 0 or eval_episodes < 1:
         raise ValueError(f"eval_every {eval_every} / eval_episodes {eval_episodes}; valid: eval_every >= 0 "
                          "(0 = off), eval_episodes >= 1")
+    if eval_backends is not None:
+        bad = [b for b in eval_backends if b not in backends.BACKENDS]
+        if not eval_backends or bad or len(set(eval_backends)) != len(eval_backends):
+            raise ValueError(f"eval_backends {eval_backends!r}; valid: distinct names among "
+                             f"{', '.join(backends.BACKENDS)}")
     out = Path(out)
     last = out / "checkpoint_last.pt"
     if resume and last.exists() and reset_std is not None:
@@ -318,7 +343,7 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
                                      "ppo": checkpoint._plain(ppo_cfg)})
     logger = Logger(out, resume, learner.iteration)
     evaluator = (PeriodicEval(out, method, task_cfg, eval_episodes, eval_seed, eval_terrain,
-                              resume, learner.iteration) if eval_every else None)
+                              resume, learner.iteration, eval_backends) if eval_every else None)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -340,10 +365,10 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
                 if it % keep_every == 0 or it == iterations:
                     save_checkpoint(learner, method, task_cfg, ppo_cfg, out / f"checkpoint_{it:05d}.pt")
             if evaluator is not None and (it % eval_every == 0 or it == iterations):
-                row = evaluator(learner, logger.train_time_s)
-                log(f"eval it {it} ({row['train_minutes']:.1f} min of training, {row['total_steps']} env steps): "
-                    f"{row['success_rate']:.1f} % (front {row['front']}, back {row['back']}, "
-                    f"left {row['left']}, right {row['right']})")
+                for row in evaluator(learner, logger.train_time_s):
+                    log(f"eval it {it} ({row['train_minutes']:.1f} min of training, {row['total_steps']} env steps, "
+                        f"{row['backend']}): {row['success_rate']:.1f} % (front {row['front']}, back {row['back']}, "
+                        f"left {row['left']}, right {row['right']}; E_smth {row['e_smth']:.3f})")
     finally:
         if bar is not None:
             bar.close()

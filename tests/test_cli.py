@@ -50,6 +50,8 @@ def cli(*args, timeout=300):
     (["train", "--episode-success", "final"],
      "unknown episode-success 'final'; valid choices: end_height, rose_and_held"),
     (["train", "--eval-terrain", "lava"], "unknown terrain 'lava'; valid choices: flat"),
+    (["train", "--eval-backends", "mujoco,bullet"], "invalid eval-backends 'mujoco,bullet'; valid: distinct names among mujoco, pybullet"),
+    (["train", "--eval-backends", "pybullet,pybullet"], "invalid eval-backends 'pybullet,pybullet'; valid: distinct"),
     (["train", "--assist-form", "gravity"], "unknown assist-form 'gravity'; valid choices: wrench, lift"),
     (["train", "--lift-max", "1.5"], "lift-max 1.5 out of range"),
     (["train", "--assist-form", "lift", "--force-withdraw", "height", "--iterations", "1"],

@@ -272,11 +272,23 @@ def test_periodic_eval_is_the_protocol_on_the_current_policy(tmp_path):
     ref = evaluate_checkpoint(tmp_path / "checkpoint_last.pt", "mujoco", "slope", 8, 99, num_envs=8)
     assert float(rows[2]["success_rate"]) == ref["success_rate"]
     assert float(rows[2]["train_minutes"]) >= float(rows[1]["train_minutes"])
+    assert all(float(r["e_smth"]) > 0 and r["backend"] == "mujoco" for r in rows)
+    assert float(rows[2]["e_smth"]) == round(ref["e_smth"], 4)
+    # --eval-backends: one row per backend, each that backend's protocol figure
+    train(m, task_cfg, ppo_cfg, 4, tmp_path, resume=True, eval_backends=("mujoco", "pybullet"), **kw)
+    rows = list(csv.DictReader(open(tmp_path / "eval.csv")))
+    assert [(int(r["iteration"]), r["backend"]) for r in rows[3:]] == [(4, "mujoco"), (4, "pybullet")]
+    for r in rows[3:]:
+        ref = evaluate_checkpoint(tmp_path / "checkpoint_last.pt", r["backend"], "flat", 8, 99, num_envs=8)
+        assert float(r["success_rate"]) == ref["success_rate"], r["backend"]
+        assert float(r["e_engy"]) == round(ref["e_engy"], 4), r["backend"]
+    assert rows[3]["train_minutes"] == rows[4]["train_minutes"]
 
 
 def test_a_resume_keeps_older_eval_rows_and_reads_them_as_flat(tmp_path):
     """eval.csv written before the terrain column: a resume keeps its rows up to the checkpoint,
-    marked flat (the only terrain those versions evaluated on), and drops the later ones."""
+    marked flat and the training backend (the only ones those versions evaluated on), with the
+    motion metrics they did not record left empty, and drops the later ones."""
     import csv
     import baselines
     from ftsr_bench.train import PeriodicEval, configs_for
@@ -290,7 +302,8 @@ def test_a_resume_keeps_older_eval_rows_and_reads_them_as_flat(tmp_path):
         csv.writer(f).writerows(old)
     PeriodicEval(tmp_path, m, task_cfg, 8, 99, "slope", resume=True, start_iteration=100)
     rows = list(csv.reader(open(tmp_path / "eval.csv")))
-    assert rows == [list(PeriodicEval.FIELDS), old[1] + ["flat"], old[2] + ["flat"]]
+    assert rows == [list(PeriodicEval.FIELDS), old[1] + ["flat", "mujoco", "", "", ""],
+                    old[2] + ["flat", "mujoco", "", "", ""]]
 
 
 def test_a_proprioception_only_method_starts_from_a_shipped_checkpoint(tmp_path):
