@@ -253,8 +253,9 @@ class PeriodicEval:
             res = evaluate(policy, self.task_cfg, backend, self.terrain, self.episodes, self.seed,
                            num_envs=self.episodes, as_teacher=self.method.eval_as_teacher)
             row = {"iteration": learner.iteration, "total_steps": learner.total_steps,
-                   "train_minutes": round(train_time_s / 60, 2), "success_rate": res["success_rate"],
-                   **{p: res["per_pose_success"].get(p, "") for p in POSES}, "terrain": self.terrain,
+                   "train_minutes": round(train_time_s / 60, 2), "success_rate": round(res["success_rate"], 4),
+                   **{p: round(res["per_pose_success"][p], 4) if p in res["per_pose_success"] else ""
+                      for p in POSES}, "terrain": self.terrain,
                    "backend": backend, **{k: round(float(res[k]), 4) for k in ("e_feet", "e_smth", "e_engy")}}
             self.rows.append([row[k] for k in self.FIELDS])
             out.append(row)

@@ -261,8 +261,8 @@ def test_periodic_eval_is_the_protocol_on_the_current_policy(tmp_path):
     rows = list(csv.DictReader(open(tmp_path / "eval.csv")))
     assert [int(r["iteration"]) for r in rows] == [1, 2]
     ref = evaluate_checkpoint(tmp_path / "checkpoint_last.pt", "mujoco", "flat", 8, 99, num_envs=8)
-    assert float(rows[-1]["success_rate"]) == ref["success_rate"] > 0   # the shipped weights rise
-    assert all(float(rows[-1][p]) == ref["per_pose_success"][p] for p in ("front", "back", "left", "right"))
+    assert float(rows[-1]["success_rate"]) == round(ref["success_rate"], 4) > 0   # the shipped weights rise
+    assert all(float(rows[-1][p]) == round(ref["per_pose_success"][p], 4) for p in ("front", "back", "left", "right"))
     progress = list(csv.DictReader(open(tmp_path / "progress.csv")))
     assert float(rows[-1]["train_minutes"]) == round(float(progress[-1]["time/train_total_s"]) / 60, 2)
     train(m, task_cfg, ppo_cfg, 3, tmp_path, resume=True, eval_terrain="slope", **kw)
@@ -270,7 +270,7 @@ def test_periodic_eval_is_the_protocol_on_the_current_policy(tmp_path):
     assert [int(r["iteration"]) for r in rows] == [1, 2, 3]
     assert [r["terrain"] for r in rows] == ["flat", "flat", "slope"]
     ref = evaluate_checkpoint(tmp_path / "checkpoint_last.pt", "mujoco", "slope", 8, 99, num_envs=8)
-    assert float(rows[2]["success_rate"]) == ref["success_rate"]
+    assert float(rows[2]["success_rate"]) == round(ref["success_rate"], 4)
     assert float(rows[2]["train_minutes"]) >= float(rows[1]["train_minutes"])
     assert all(float(r["e_smth"]) > 0 and r["backend"] == "mujoco" for r in rows)
     assert float(rows[2]["e_smth"]) == round(ref["e_smth"], 4)
@@ -280,7 +280,7 @@ def test_periodic_eval_is_the_protocol_on_the_current_policy(tmp_path):
     assert [(int(r["iteration"]), r["backend"]) for r in rows[3:]] == [(4, "mujoco"), (4, "pybullet")]
     for r in rows[3:]:
         ref = evaluate_checkpoint(tmp_path / "checkpoint_last.pt", r["backend"], "flat", 8, 99, num_envs=8)
-        assert float(r["success_rate"]) == ref["success_rate"], r["backend"]
+        assert float(r["success_rate"]) == round(ref["success_rate"], 4), r["backend"]
         assert float(r["e_engy"]) == round(ref["e_engy"], 4), r["backend"]
     assert rows[3]["train_minutes"] == rows[4]["train_minutes"]
 
