@@ -214,7 +214,7 @@ class PeriodicEval:
     policy, deterministic) run on the learner's current policy when called (`train` calls it
     every `eval_every` iterations), one row per backend evaluated in `eval.csv` (iteration, env
     steps, training minutes, success, per pose, the terrain and backend evaluated on, and the
-    motion metrics E_feet, E_smth, E_engy). Training statistics do not show it: the assisted
+    motion metrics E_feet, E_smth, E_engy over the successful episodes, as `ftsr-bench eval`). Training statistics do not show it: the assisted
     population can look steady while the unassisted deterministic policy collapses. Why another
     backend: a MuJoCo-trained run held 94-98 % on the MuJoCo protocol at iterations 2,000-2,200
     while its PyBullet success fell from 94.5 % to 3 % between 2,100 and 2,200, its standing
@@ -256,7 +256,9 @@ class PeriodicEval:
                    "train_minutes": round(train_time_s / 60, 2), "success_rate": round(res["success_rate"], 4),
                    **{p: round(res["per_pose_success"][p], 4) if p in res["per_pose_success"] else ""
                       for p in POSES}, "terrain": self.terrain,
-                   "backend": backend, **{k: round(float(res[k]), 4) for k in ("e_feet", "e_smth", "e_engy")}}
+                   "backend": backend,
+                   # over the successful episodes (metrics.summarize): empty where none succeeded
+                   **{k: "" if res[k] is None else round(float(res[k]), 4) for k in ("e_feet", "e_smth", "e_engy")}}
             self.rows.append([row[k] for k in self.FIELDS])
             out.append(row)
         write_csv(self.path, [self.FIELDS, *self.rows])
@@ -369,7 +371,7 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
                 for row in evaluator(learner, logger.train_time_s):
                     log(f"eval it {it} ({row['train_minutes']:.1f} min of training, {row['total_steps']} env steps, "
                         f"{row['backend']}): {row['success_rate']:.1f} % (front {row['front']}, back {row['back']}, "
-                        f"left {row['left']}, right {row['right']}; E_smth {row['e_smth']:.3f})")
+                        f"left {row['left']}, right {row['right']}; E_smth {row['e_smth'] if row['e_smth'] != '' else '-'})")
     finally:
         if bar is not None:
             bar.close()

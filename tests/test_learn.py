@@ -105,7 +105,9 @@ def test_resume_is_bit_exact(tmp_path, evaluate_between):
     m = baselines.get("ftsr")
     save_checkpoint(a, m, env.cfg, a.cfg, tmp_path / "c.pt")
     if evaluate_between:
-        PeriodicEval(tmp_path, m, env.cfg, 4, 5, "flat", False, a.iteration)(a, 0.0)
+        row, = PeriodicEval(tmp_path, m, env.cfg, 4, 5, "flat", False, a.iteration)(a, 0.0)
+        # one iteration from scratch: no episode gets up, so no motion metrics (over successes only)
+        assert row["success_rate"] == 0.0 and row["e_smth"] == row["e_feet"] == ""
     s1 = a.iterate()
     w1 = {k: v.clone() for k, v in a.policy.state_dict().items()}
     d, task_cfg, ppo_cfg = checkpoint.load(tmp_path / "c.pt")
