@@ -214,11 +214,12 @@ class PeriodicEval:
     policy, deterministic) run on the learner's current policy when called (`train` calls it
     every `eval_every` iterations), one row per backend evaluated in `eval.csv` (iteration, env
     steps, training minutes, success, per pose, the terrain and backend evaluated on, and the
-    motion metrics E_feet, E_smth, E_engy over the successful episodes, as `ftsr-bench eval`). Training statistics do not show it: the assisted
-    population can look steady while the unassisted deterministic policy collapses. Why another
-    backend: a MuJoCo-trained run held 94-98 % on the MuJoCo protocol at iterations 2,000-2,200
-    while its PyBullet success fell from 94.5 % to 3 % between 2,100 and 2,200, its standing
-    grown jittery (README, "The 60-minute bar")."""
+    motion metrics E_feet, E_smth, E_engy over the successful episodes, as `ftsr-bench eval`).
+    Training statistics do not show it: the assisted population can look steady while the
+    unassisted deterministic policy collapses. Why another backend: a MuJoCo-trained run held
+    94.5-97.5 % on the MuJoCo protocol at iterations 2,000-2,200 while its PyBullet success fell
+    from 94.5 % to 3 % between 2,100 and 2,200, its standing grown jittery (README, "The 60-minute
+    bar")."""
 
     FIELDS = ("iteration", "total_steps", "train_minutes", "success_rate", *POSES, "terrain", "backend",
               "e_feet", "e_smth", "e_engy")
