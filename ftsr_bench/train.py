@@ -216,10 +216,10 @@ class PeriodicEval:
     steps, training minutes, success, per pose, the terrain and backend evaluated on, and the
     motion metrics E_feet, E_smth, E_engy over the successful episodes, as `ftsr-bench eval`).
     Training statistics do not show it: the assisted population can look steady while the
-    unassisted deterministic policy collapses. Why another backend: a MuJoCo-trained run held
-    94.5-97.5 % on the MuJoCo protocol at iterations 2,000-2,200 while its PyBullet success fell
-    from 94.5 % to 3 % between 2,100 and 2,200, its standing grown jittery (README, "The 60-minute
-    bar")."""
+    unassisted deterministic policy collapses. Why another backend: the two can disagree from
+    one checkpoint to the next (a MuJoCo-trained run read 94.5 % on the MuJoCo protocol at
+    iteration 2,200 and 3 % in PyBullet, where it had read 94.5 % at 2,100; README, "The
+    60-minute bar")."""
 
     FIELDS = ("iteration", "total_steps", "train_minutes", "success_rate", *POSES, "terrain", "backend",
               "e_feet", "e_smth", "e_engy")
