@@ -200,6 +200,9 @@ def build_parser():
     t.add_argument("--desired-kl", type=_range("desired-kl", 1e-4, 1.0, float), default=None,
                    help="the adaptive-KL rule's target per update (default 0.01, rsl_rl's): the "
                         "learning rate falls above twice it and rises below half")
+    t.add_argument("--desired-kl-unassisted", type=_range("desired-kl-unassisted", 1e-4, 1.0, float), default=None,
+                   help="the KL target while the help is off (force scale s = 0; from the start without force "
+                        "guidance), e.g. 0.005 after a 0.02 target (default: --desired-kl throughout)")
     t.add_argument("--max-std", type=_range("max-std", 0.05, 7.0, float), default=None,
                    help="cap on the policy std (log std projected after every optimizer step; default none)")
     t.add_argument("--ppo-epochs", type=_range("ppo-epochs", 1, 50), default=None,

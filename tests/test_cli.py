@@ -50,6 +50,7 @@ def cli(*args, timeout=300):
     (["train", "--episode-success", "final"],
      "unknown episode-success 'final'; valid choices: end_height, rose_and_held"),
     (["train", "--eval-terrain", "lava"], "unknown terrain 'lava'; valid choices: flat"),
+    (["train", "--desired-kl-unassisted", "0"], "desired-kl-unassisted 0.0 out of range; valid: 0.0001..1.0"),
     (["train", "--eval-backends", "mujoco,bullet"], "invalid eval-backends 'mujoco,bullet'; valid: distinct names among mujoco, pybullet"),
     (["train", "--eval-backends", "pybullet,pybullet"], "invalid eval-backends 'pybullet,pybullet'; valid: distinct"),
     (["train", "--assist-form", "gravity"], "unknown assist-form 'gravity'; valid choices: wrench, lift"),

@@ -50,6 +50,25 @@ def _small_learner(method="ftsr", num_envs=8, seed=0, **ppo):
     return build(m, task_cfg, ppo_cfg, seed)
 
 
+def test_kl_target_drops_while_the_help_is_off():
+    """desired_kl_unassisted: the adaptive-KL rule's target once s = 0. Two learners alike but
+    for it (desired_kl 1.0), both past t_tag (s = 0): with the tiny unassisted target the
+    update's KL is above twice it and the learning rate falls; without it, it rises."""
+    env, a = _small_learner(seed=4, desired_kl=1.0, desired_kl_unassisted=1e-4)
+    assert a.task.force_scale == 1.0 and a.kl_target() == 1.0   # help on: desired_kl
+    env_b, b = _small_learner(seed=4, desired_kl=1.0)
+    for learner in (a, b):
+        learner.iteration = 10 ** 6          # the time schedule s = clip(1 - it / t_tag) at 0
+        learner.task.iteration = learner.iteration
+    assert a.task.force_scale == 0.0 and a.kl_target() == 1e-4 and b.kl_target() == 1.0
+    lr0 = a.lr
+    sa, sb = a.iterate(), b.iterate()
+    assert sa["kl_target"] == 1e-4 and sb["kl_target"] == 1.0
+    assert sa["learning_rate"] < lr0 < sb["learning_rate"], (sa["learning_rate"], lr0, sb["learning_rate"])
+    env.close()
+    env_b.close()
+
+
 def test_mixed_advantage_formula():
     env, ftsr = _small_learner()
     g = ftsr.cfg.gamma

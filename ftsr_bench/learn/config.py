@@ -48,6 +48,11 @@ class PPOConfig:
     learning_rate: float = 1e-3
     adaptive_lr: bool = True            # rsl_rl's KL rule with the closed-form Gaussian KL
     desired_kl: float = 0.01
+    # the target while the task's help is off (s = 0; from the start for methods without force
+    # guidance); None: desired_kl throughout. Why: with the help off, a 0.02 target swung the
+    # deterministic policy by 30-70 points between checkpoints and 0.005 held it (README, "The
+    # 60-minute bar")
+    desired_kl_unassisted: float | None = None
     lr_min: float = 1e-5
     lr_max: float = 1e-2
     # iterations (from iteration 0) in which the update fits the critics only: no surrogate,
@@ -117,6 +122,8 @@ class PPOConfig:
               (self.epochs, self.minibatches), ">= 1")
         check(self.learning_rate > 0, "learning_rate", self.learning_rate, "> 0")
         check(self.desired_kl > 0, "desired_kl", self.desired_kl, "> 0")
+        check(self.desired_kl_unassisted is None or self.desired_kl_unassisted > 0, "desired_kl_unassisted",
+              self.desired_kl_unassisted, "None or > 0")
         check(self.critic_warmup >= 0, "critic_warmup", self.critic_warmup, ">= 0 (0 = off)")
         check(self.init_std > 0 and self.min_std > 0, "init_std/min_std", (self.init_std, self.min_std), "> 0")
         check(self.max_std is None or self.max_std >= self.min_std, "max_std", self.max_std,

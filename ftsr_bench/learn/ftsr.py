@@ -72,6 +72,12 @@ class TaskPPO(PPO):
             mean = self.policy.act_mean(o)
         return cfg.imitation_coef * imitation_loss(mean.float(), self.policy.std(), actions)
 
+    def kl_target(self) -> float:
+        """PPOConfig.desired_kl_unassisted while the help is off (the force scale s at 0)."""
+        if self.cfg.desired_kl_unassisted is not None and self.task.force_scale == 0.0:
+            return self.cfg.desired_kl_unassisted
+        return self.cfg.desired_kl
+
     def _reset_logs(self):
         self._term_sums = {}
         self._cost_sum = np.zeros(2)

@@ -263,6 +263,7 @@ class PPO:
         # critic warm-up (PPOConfig.critic_warmup): the value losses only, so the actor, its
         # std and its Adam moments stay as they are, and the KL rule holds the learning rate
         critics_only = self.iteration < cfg.critic_warmup
+        kl_target = self.kl_target()
         for _ in range(cfg.epochs):
             perm = torch.randperm(M, device=self.device)
             for i in range(cfg.minibatches):
@@ -274,9 +275,9 @@ class PPO:
                     o, actions[idx], old_logp[idx], old_mean[idx], old_std[idx], adv[idx],
                     old_values[idx], returns[idx])
                 if cfg.adaptive_lr and not critics_only:   # kl carries no gradient (minibatch_losses)
-                    if kl > 2 * cfg.desired_kl:
+                    if kl > 2 * kl_target:
                         self.lr = max(cfg.lr_min, self.lr / 1.5)
-                    elif kl < cfg.desired_kl / 2:
+                    elif kl < kl_target / 2:
                         self.lr = min(cfg.lr_max, self.lr * 1.5)
                     for g in self.optimizer.param_groups:
                         g["lr"] = self.lr
@@ -314,12 +315,17 @@ class PPO:
             prepared = {k: torch.cat([v, prepared_m[k]]) for k, v in prepared.items()}
         stats.update(self.update_student(prepared))
         stats["learning_rate"] = self.lr
+        stats["kl_target"] = kl_target
         stats["policy_std"] = float(self.policy.std().mean().detach())
         return stats
 
     def auxiliary_loss(self):
         """Hook: a loss added to each minibatch's PPO loss (None: none)."""
         return None
+
+    def kl_target(self) -> float:
+        """Hook: the adaptive learning-rate rule's KL target for this update."""
+        return self.cfg.desired_kl
 
     def minibatch_losses(self, o, actions, old_logp, old_mean, old_std, adv, old_values, returns):
         """-> surrogate, value loss (summed over critics), entropy, KL(old || new) of one minibatch."""
