@@ -50,8 +50,10 @@ def _terrain(s):
 
 def _backends(s):
     from backends import BACKENDS
+
+    from .train import valid_eval_backends
     names = tuple(s.split(","))
-    if any(n not in BACKENDS for n in names) or len(set(names)) != len(names):
+    if not valid_eval_backends(names):
         raise argparse.ArgumentTypeError(f"invalid eval-backends {s!r}; valid: distinct names among "
                                          f"{', '.join(BACKENDS)}, comma-separated")
     return names

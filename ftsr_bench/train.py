@@ -126,7 +126,8 @@ def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
     ppo_kw.update(method.learner)
     # the options that override the preset only where given (None: the preset's value)
     overrides = {"entropy_coef": o.entropy_coef, "learning_rate": o.learning_rate, "desired_kl": o.desired_kl,
-                 "desired_kl_unassisted": o.desired_kl_unassisted, "max_std": o.max_std, "epochs": o.ppo_epochs, "student_epochs": o.student_epochs}
+                 "desired_kl_unassisted": o.desired_kl_unassisted, "max_std": o.max_std, "epochs": o.ppo_epochs,
+                 "student_epochs": o.student_epochs}
     ppo_kw.update({k: v for k, v in overrides.items() if v is not None})
     ppo_kw.update(symmetry=o.symmetry, symmetry_coef=o.symmetry_coef, critic_warmup=o.critic_warmup)
     ppo_kw.update(imitation_coef=o.self_imitation, imitation_max_scale=o.self_imitation_max_scale,
@@ -267,6 +268,12 @@ class PeriodicEval:
         return out
 
 
+def valid_eval_backends(names) -> bool:
+    """Whether `names` (the periodic evaluation's backends) are one or more distinct backends;
+    the one rule behind `train`'s ValueError and the CLI's --eval-backends error."""
+    return bool(names) and all(n in backends.BACKENDS for n in names) and len(set(names)) == len(names)
+
+
 # above this initial learning rate a warm start's first update is warned about (measured: 1e-3
 # gives a first-update KL of 2.45 from the walking checkpoint at std 0.3, 1e-4 gives 0.017)
 WARM_START_LR_WARN = 3e-4
@@ -287,11 +294,9 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
     if eval_every < 0 or eval_episodes < 1:
         raise ValueError(f"eval_every {eval_every} / eval_episodes {eval_episodes}; valid: eval_every >= 0 "
                          "(0 = off), eval_episodes >= 1")
-    if eval_backends is not None:
-        bad = [b for b in eval_backends if b not in backends.BACKENDS]
-        if not eval_backends or bad or len(set(eval_backends)) != len(eval_backends):
-            raise ValueError(f"eval_backends {eval_backends!r}; valid: distinct names among "
-                             f"{', '.join(backends.BACKENDS)}")
+    if eval_backends is not None and not valid_eval_backends(eval_backends):
+        raise ValueError(f"eval_backends {eval_backends!r}; valid: distinct names among "
+                         f"{', '.join(backends.BACKENDS)}")
     out = Path(out)
     last = out / "checkpoint_last.pt"
     if resume and last.exists() and reset_std is not None:

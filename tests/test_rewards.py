@@ -72,7 +72,6 @@ def test_weights_per_stage_and_dt():
     assert np.isclose(t2["lin_vel"][0], 7.0 * 0.02) and t2["wheel_force"][0] == 0.0
 
 
-
 def test_pose_mask_turns_a_term_off_in_other_poses():
     table = RewardTable(dt=0.02, pose_masks={"orientation": np.array([True, False, False, False])})
     x = make_inputs(proj_gravity=np.array([[0.6, 0.0, -0.8]]))
