@@ -8,6 +8,15 @@
 | E_smth   | mean over actuated steps of sum_j (q_t - 2 q_{t-1} + q_{t-2})^2 * 180/pi,       |
 |          | the true second difference (HoST's code takes a first difference), leg joints  |
 | E_engy   | sum_j |qdot_j| |tau_j| * dt per step before standing (mean over those steps)    |
+
+Besides the success rate, `summarize` splits the failures (why: a policy that rises and then
+drops its stand reads like one that never rose, and the two need different fixes):
+| key                    | definition                                                          |
+|------------------------|---------------------------------------------------------------------|
+| rose_rate              | % of episodes whose base rose above h_succ at some step             |
+| fell_after_rising_rate | % of episodes that rose and later dropped below h_fall (failures)   |
+| fall_time_s            | median time from the episode's start (s) of that first drop; None   |
+|                        | when no episode fell after rising                                   |
 """
 from __future__ import annotations
 
@@ -29,6 +38,7 @@ class EpisodeMetrics:
         self.unactuated = unactuated_steps
         self.stood = np.zeros(n, bool)
         self.fell_after = np.zeros(n, bool)
+        self.fall_step = np.full(n, -1, np.int64)   # the step of the first drop after rising
         self.t = np.zeros(n, np.int64)
         self.feet_sum = np.zeros(n)
         self.stand_steps = np.zeros(n)
@@ -59,7 +69,9 @@ class EpisodeMetrics:
             self.feet_sum += np.where(standing_before, disp, 0.0)
             self.stand_steps += standing_before
         self.last_feet = foot_pos.copy()
+        was_fallen = self.fell_after.copy()
         track_success(self.stood, self.fell_after, height, self.h_succ, self.h_fall)
+        self.fall_step[self.fell_after & ~was_fallen] = self.t[self.fell_after & ~was_fallen]
 
     def result(self):
         succ = self.stood & ~self.fell_after
@@ -69,6 +81,8 @@ class EpisodeMetrics:
             "e_smth": self.smth_sum / np.maximum(self.smth_steps, 1),
             "e_engy": self.engy_sum / np.maximum(self.pre_steps, 1),
             "stood": self.stood.copy(),
+            "fell_after": self.fell_after.copy(),
+            "fall_time_s": np.where(self.fall_step >= 0, self.fall_step * self.dt, np.nan),
         }
 
 
@@ -79,4 +93,10 @@ def summarize(per_env: dict, ids=None) -> dict:
     for k in ("e_feet", "e_smth", "e_engy"):
         v = per_env[k] if ids is None else per_env[k][ids]
         out[k] = float(v[succ].mean()) if succ.any() else None
+    if "fell_after" in per_env and len(succ):
+        pick = (lambda k: per_env[k]) if ids is None else (lambda k: per_env[k][ids])
+        fell = pick("fell_after")
+        out["rose_rate"] = float(100.0 * pick("stood").mean())
+        out["fell_after_rising_rate"] = float(100.0 * fell.mean())
+        out["fall_time_s"] = float(np.median(pick("fall_time_s")[fell])) if fell.any() else None
     return out

@@ -27,6 +27,28 @@ def test_never_rise():
     assert not run([0.1, 0.2, 0.3, 0.6])["success"][0]
 
 
+def test_the_first_drop_after_rising_is_timed():
+    # above 0.65 m at the 3rd step (0.06 s), below 0.30 m at the 6th (0.12 s) and again at the 7th;
+    # the start below 0.30 m is not a drop: it came before the rise
+    r = run([0.1, 0.5, 0.7, 0.72, 0.4, 0.25, 0.2, 0.8])
+    assert r["fell_after"][0] and not r["success"][0]
+    assert np.isclose(r["fall_time_s"][0], 0.12)
+    r = run([0.1, 0.2, 0.7, 0.7])
+    assert not r["fell_after"][0] and np.isnan(r["fall_time_s"][0])
+
+
+def test_summary_splits_the_failures():
+    # 4 episodes: one stands, one rose and fell at 2 s, one at 7 s, one never rose
+    per = {"success": np.array([True, False, False, False]), "stood": np.array([True, True, True, False]),
+           "fell_after": np.array([False, True, True, False]),
+           "fall_time_s": np.array([np.nan, 2.0, 7.0, np.nan]),
+           "e_feet": np.ones(4), "e_smth": np.ones(4), "e_engy": np.ones(4)}
+    s = summarize(per)
+    assert (s["success_rate"], s["rose_rate"], s["fell_after_rising_rate"], s["fall_time_s"]) == (25.0, 75.0, 50.0, 4.5)
+    s = summarize(per, ids=np.array([0, 3]))
+    assert (s["rose_rate"], s["fell_after_rising_rate"], s["fall_time_s"]) == (50.0, 0.0, None)
+
+
 def test_feet_smoothness_energy():
     # feet move 1 cm per step (x) after standing at step 2 (0-based)
     heights = [0.2, 0.3, 0.7, 0.7, 0.7]

@@ -20,6 +20,9 @@ def test_shipped_ftsr_gets_up_unassisted():
     assert r["method"] == "ftsr" and r["episodes"] == 32
     assert r["success_rate"] >= 80.0, r
     assert all(v >= 50.0 for v in r["per_pose_success"].values()), r   # every pose, not a favourite
+    # every failure is either a rise that was not held or no rise at all
+    assert abs(r["success_rate"] - (r["rose_rate"] - r["fell_after_rising_rate"])) < 1e-9, r
+    assert r["fall_time_s"] is None or 0.0 < r["fall_time_s"] <= 10.0, r
 
 
 @pytest.mark.parametrize("backend,terrain", [("mujoco", "slope"), ("pybullet", "flat")])
