@@ -71,7 +71,8 @@ class EpisodeMetrics:
         self.last_feet = foot_pos.copy()
         was_fallen = self.fell_after.copy()
         track_success(self.stood, self.fell_after, height, self.h_succ, self.h_fall)
-        self.fall_step[self.fell_after & ~was_fallen] = self.t[self.fell_after & ~was_fallen]
+        first_drop = self.fell_after & ~was_fallen
+        self.fall_step[first_drop] = self.t[first_drop]
 
     def result(self):
         succ = self.stood & ~self.fell_after
@@ -94,9 +95,9 @@ def summarize(per_env: dict, ids=None) -> dict:
         v = per_env[k] if ids is None else per_env[k][ids]
         out[k] = float(v[succ].mean()) if succ.any() else None
     if "fell_after" in per_env and len(succ):
-        pick = (lambda k: per_env[k]) if ids is None else (lambda k: per_env[k][ids])
-        fell = pick("fell_after")
-        out["rose_rate"] = float(100.0 * pick("stood").mean())
+        sel = slice(None) if ids is None else ids
+        fell = per_env["fell_after"][sel]
+        out["rose_rate"] = float(100.0 * per_env["stood"][sel].mean())
         out["fell_after_rising_rate"] = float(100.0 * fell.mean())
-        out["fall_time_s"] = float(np.median(pick("fall_time_s")[fell])) if fell.any() else None
+        out["fall_time_s"] = float(np.median(per_env["fall_time_s"][sel][fell])) if fell.any() else None
     return out
