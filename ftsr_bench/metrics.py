@@ -26,9 +26,12 @@ import numpy as np
 def track_success(rose, fell_after, height, h_succ, h_fall):
     """One step of the success rule, in place on per-env bools: a fall below h_fall counts only
     after a step that began above h_succ; success = rose & ~fell_after. The one definition of
-    the rule, shared by the evaluation (EpisodeMetrics) and training (TaskConfig.episode_success)."""
-    fell_after |= rose & (height < h_fall)
+    the rule, shared by the evaluation (EpisodeMetrics) and training (TaskConfig.episode_success).
+    Returns the envs whose fall after rising is counted at this step (their first)."""
+    first_drop = rose & (height < h_fall) & ~fell_after
+    fell_after |= first_drop
     rose |= height > h_succ
+    return first_drop
 
 
 class EpisodeMetrics:
@@ -69,9 +72,7 @@ class EpisodeMetrics:
             self.feet_sum += np.where(standing_before, disp, 0.0)
             self.stand_steps += standing_before
         self.last_feet = foot_pos.copy()
-        was_fallen = self.fell_after.copy()
-        track_success(self.stood, self.fell_after, height, self.h_succ, self.h_fall)
-        first_drop = self.fell_after & ~was_fallen
+        first_drop = track_success(self.stood, self.fell_after, height, self.h_succ, self.h_fall)
         self.fall_step[first_drop] = self.t[first_drop]
 
     def result(self):
@@ -89,13 +90,12 @@ class EpisodeMetrics:
 
 def summarize(per_env: dict, ids=None) -> dict:
     """Success rate (%) over all episodes; motion metrics over the successful ones."""
-    succ = per_env["success"] if ids is None else per_env["success"][ids]
+    sel = slice(None) if ids is None else ids
+    succ = per_env["success"][sel]
     out = {"success_rate": float(100.0 * succ.mean()) if len(succ) else 0.0, "episodes": int(len(succ))}
     for k in ("e_feet", "e_smth", "e_engy"):
-        v = per_env[k] if ids is None else per_env[k][ids]
-        out[k] = float(v[succ].mean()) if succ.any() else None
+        out[k] = float(per_env[k][sel][succ].mean()) if succ.any() else None
     if "fell_after" in per_env and len(succ):
-        sel = slice(None) if ids is None else ids
         fell = per_env["fell_after"][sel]
         out["rose_rate"] = float(100.0 * per_env["stood"][sel].mean())
         out["fell_after_rising_rate"] = float(100.0 * fell.mean())
