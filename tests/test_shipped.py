@@ -33,3 +33,19 @@ def test_shipped_ftsr_on_slopes_and_in_the_other_simulator(backend, terrain):
     assert r["success_rate"] >= 65.0, r
     if terrain == "slope":   # every difficulty level met, reported by level
         assert sorted(r["per_level_success"]) == ["1", "2", "3", "4"], r
+
+
+ONE_COMMAND = ROOT / "checkpoints" / "ftsr_one_command_flat_s12.pt"
+
+
+def test_one_command_flat_policy_gets_up_on_flat_ground_in_both_simulators():
+    """README: the one command's policy (seed 12, flat ground only, iteration 2,100) gets up in
+    99.5 % of 200 MuJoCo episodes and 98.0 % in PyBullet (seed 777). 32 episodes on another seed:
+    a floor of 85 % (~3 binomial sigmas below 99 %) in each, and every pose at least half the time."""
+    d, task_cfg, ppo_cfg = checkpoint.load(ONE_COMMAND)
+    assert "optimizer" not in d["state"] and task_cfg.terrain == "flat" and task_cfg.seed == 12
+    assert ppo_cfg.desired_kl_unassisted == 0.005 and task_cfg.rise_starts == 0.3   # the one command's config
+    for backend in ("mujoco", "pybullet"):
+        r = evaluate_checkpoint(ONE_COMMAND, backend, "flat", episodes=32, seed=4242, num_envs=32)
+        assert r["success_rate"] >= 85.0, (backend, r)
+        assert all(v >= 50.0 for v in r["per_pose_success"].values()), (backend, r)
