@@ -49,3 +49,18 @@ def test_one_command_flat_policy_gets_up_on_flat_ground_in_both_simulators():
         r = evaluate_checkpoint(ONE_COMMAND, backend, "flat", episodes=32, seed=4242, num_envs=32)
         assert r["success_rate"] >= 85.0, (backend, r)
         assert all(v >= 50.0 for v in r["per_pose_success"].values()), (backend, r)
+
+
+ONE_COMMAND_SLOPE = ROOT / "checkpoints" / "ftsr_one_command_slope_s12.pt"
+
+
+def test_one_command_policy_after_its_slope_continuation_gets_up_on_slopes():
+    """README: the one command's policy continued 1,000 iterations on slopes gets up in 88.5 % of
+    200 slope episodes (seed 777; 91.5 % on seed 31337), where before the continuation it got up
+    in 13.5 %. 32 episodes on another seed: a floor of 65 % (~3 binomial sigmas below 88 %), and
+    every difficulty level met."""
+    d, task_cfg, _ = checkpoint.load(ONE_COMMAND_SLOPE)
+    assert "optimizer" not in d["state"] and task_cfg.terrain == "slope"
+    r = evaluate_checkpoint(ONE_COMMAND_SLOPE, "mujoco", "slope", episodes=32, seed=4242, num_envs=32)
+    assert r["success_rate"] >= 65.0, r
+    assert sorted(r["per_level_success"]) == ["1", "2", "3", "4"], r
