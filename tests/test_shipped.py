@@ -41,7 +41,7 @@ ONE_COMMAND = ROOT / "checkpoints" / "ftsr_one_command_flat_s12.pt"
 def test_one_command_flat_policy_gets_up_on_flat_ground_in_both_simulators():
     """README: the one command's policy (seed 12, flat ground only, iteration 2,100) gets up in
     99.5 % of 200 MuJoCo episodes and 98.0 % in PyBullet (seed 777). 32 episodes on another seed:
-    a floor of 85 % (~3 binomial sigmas below 99 %) in each, and every pose at least half the time."""
+    a floor of 85 % (the binomial sigma at n = 32 and p = 0.99 is ~2 points) in each, and every pose at least half the time."""
     d, task_cfg, ppo_cfg = checkpoint.load(ONE_COMMAND)
     assert "optimizer" not in d["state"] and task_cfg.terrain == "flat" and task_cfg.seed == 12
     assert ppo_cfg.desired_kl_unassisted == 0.005 and task_cfg.rise_starts == 0.3   # the one command's config
@@ -57,7 +57,7 @@ ONE_COMMAND_SLOPE = ROOT / "checkpoints" / "ftsr_one_command_slope_s12.pt"
 def test_one_command_policy_after_its_slope_continuation_gets_up_on_slopes():
     """README: the one command's policy continued 1,000 iterations on slopes gets up in 88.5 % of
     200 slope episodes (seed 777; 91.5 % on seed 31337), where before the continuation it got up
-    in 13.5 %. 32 episodes on another seed: a floor of 65 % (~3 binomial sigmas below 88 %), and
+    in 13.5 %. 32 episodes on another seed: a floor of 65 % (~4 binomial sigmas below 88 % at n = 32), and
     every difficulty level met."""
     d, task_cfg, _ = checkpoint.load(ONE_COMMAND_SLOPE)
     assert "optimizer" not in d["state"] and task_cfg.terrain == "slope"
