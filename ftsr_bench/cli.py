@@ -284,6 +284,8 @@ def build_parser():
     r.add_argument("--robot", **robot)
     r.add_argument("--terrain", **terrain)
     r.add_argument("--pose", type=_choice("pose", POSES), default="back")
+    r.add_argument("--level", type=_range("level", 1, 10), default=1,
+                   help="difficulty row of a one-type terrain to start on (1 = easiest, 4 = hardest; slope 4 = 20 deg)")
     r.add_argument("--seconds", type=_range("seconds", 0.5, 60.0, float), default=5.0)
     r.add_argument("--seed", type=_range("seed", 0, 2**31 - 1), default=0)
     r.add_argument("--width", type=_range("width", 64, 1920), default=480)
@@ -430,7 +432,7 @@ def _dispatch(args):
         from .video import render_episode
         path = render_episode(args.checkpoint, args.backend, args.pose, args.out, robot=args.robot,
                               terrain=args.terrain, seconds=args.seconds, seed=args.seed,
-                              width=args.width, height=args.height)
+                              width=args.width, height=args.height, level=args.level)
         print(f"wrote {path}")
         return 0
     if args.cmd == "demo":

@@ -10,7 +10,7 @@ import numpy as np
 from .atomic import replacing
 from .config import TaskConfig
 from .task import FallRecoveryTask
-from .terrain import spawn_type_of
+from .terrain import MAX_SLOPE_DEG, spawn_type_of
 
 FPS = 25   # every second policy step (50 Hz)
 
@@ -34,11 +34,38 @@ def _overlay(img, lines):
     return img
 
 
+def level_task(cfg: TaskConfig, level: int) -> tuple[FallRecoveryTask, int]:
+    """The task of `cfg` with one env on every difficulty row of its one-type terrain, and the
+    index of the env on row `level` (1 = easiest; env i spawns on row i + 1, `Terrain.spawn_points`).
+    The others are simulated beside it and not shown (a few envs cost little next to rendering)."""
+    levels = cfg.terrain_levels
+    if not isinstance(level, int) or not 1 <= level <= levels:
+        raise ValueError(f"terrain level {level!r} out of range; valid: 1..{levels}")
+    if level > 1 and spawn_type_of(cfg.terrain) is None:
+        raise ValueError(f"a terrain level needs a one-type terrain, not {cfg.terrain!r}; "
+                         f"valid: flat, slope, steps, discrete, rough")
+    task = FallRecoveryTask(dataclasses.replace(cfg, num_envs=level))
+    return task, level - 1
+
+
+def terrain_label(task: FallRecoveryTask, env: int) -> str:
+    """`flat`, `slope 20 deg`, `steps d=0.50`: the tile type under env and its difficulty."""
+    t = task.terrain
+    k = int(task.tile[env])
+    ttype, d = t.tile_types()[k], (k % t.levels + 1) / t.levels
+    if ttype == "flat":
+        return "flat"
+    if ttype == "slope":
+        return f"slope {MAX_SLOPE_DEG * d:.0f} deg"
+    return f"{ttype} d={d:.2f}"
+
+
 def episode_frames(checkpoint, backend, pose, robot="wheeled_biped", terrain="flat", seconds=5.0, seed=0,
-                   width=480, height=360, label=None, assist_scale=None):
+                   width=480, height=360, label=None, assist_scale=None, level=1):
     """Frames (RGB) of one evaluation episode (no assist) of the checkpoint's student policy,
     or of the passive robot when checkpoint is None. assist_scale: replay with Eq. 4's force
-    guidance at this fixed s instead (to look at what a policy does while assisted)."""
+    guidance at this fixed s instead (to look at what a policy does while assisted). level: the
+    difficulty row of a one-type terrain the robot starts on (1 = easiest; slope 4 = 20 deg)."""
     ac, method = None, "passive (zero action)"
     if checkpoint is not None:
         from .evaluate import eval_config, policy_from_checkpoint, with_fixed_assist
@@ -54,7 +81,8 @@ def episode_frames(checkpoint, backend, pose, robot="wheeled_biped", terrain="fl
     else:
         cfg = TaskConfig(robot=robot, backend=backend, terrain=terrain, num_envs=1, seed=seed, assist="none",
                          pose=pose, episode_s=max(seconds, 1.0) + 1)
-    task = FallRecoveryTask(cfg)
+    task, env = level_task(cfg, level)
+    ground = terrain_label(task, env)
     frames = []
     try:
         obs = task.obs
@@ -63,13 +91,13 @@ def episode_frames(checkpoint, backend, pose, robot="wheeled_biped", terrain="fl
                 from .evaluate import policy_actions
                 a = policy_actions(ac, obs)
             else:
-                a = np.zeros((1, task.action_dim))
+                a = np.zeros((task.num_envs, task.action_dim))
             obs, *_ = task.step(a)
             if k % 2 == 0:
-                img = task.backend.render(0, width, height)
+                img = task.backend.render(env, width, height)
                 start = "standing start" if cfg.standing_reset else f"pose={pose}"
-                frames.append(_overlay(img, [label or f"{method}", f"{backend}  {start}",
-                                             f"t={(k + 1) * 0.02:4.2f}s  h={task.height[0]:.2f}m"]))
+                frames.append(_overlay(img, [label or f"{method}", f"{backend}  {start}  {ground}",
+                                             f"t={(k + 1) * 0.02:4.2f}s  h={task.height[env]:.2f}m"]))
     finally:
         task.backend.close()
     return frames

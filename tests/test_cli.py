@@ -67,6 +67,9 @@ def cli(*args, timeout=300):
     (["train", "--reset-std", "0.3", "--resume", "--out", "{tmp}"], "does not apply to a resume"),
     (["eval", "--checkpoint", "x.pt", "--episodes", "-3"], "out of range"),
     (["render", "--pose", "upside", "--out", "x.webm"], "valid choices: front, back, left, right"),
+    (["render", "--level", "0", "--out", "x.webm"], "level 0 out of range; valid: 1..10"),
+    (["render", "--terrain", "slope", "--level", "5", "--out", "{tmp}/x.webm"], "terrain level 5 out of range; valid: 1..4"),
+    (["render", "--terrain", "mixed", "--level", "2", "--out", "{tmp}/x.webm"], "needs a one-type terrain, not 'mixed'"),
     (["eval", "--checkpoint", "/nonexistent/ckpt.pt"], "does not exist"),
 ])
 def test_bad_input_one_line_exit_2(args, needle, tmp_path):

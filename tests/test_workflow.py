@@ -71,6 +71,30 @@ def test_grid_video_puts_backends_side_by_side(tmp_path):
     assert frames[0][:, :120].std() > 5 and frames[0][:, 120:].std() > 5   # both halves show a scene
 
 
+def test_level_task_starts_the_robot_on_that_slope():
+    """`render --level L`: the env shown spawns on difficulty row L, whose ground inclines at
+    20 deg * L / 4 along x (the terrain's slope tiles); the overlay names it."""
+    from ftsr_bench.config import TaskConfig
+    from ftsr_bench.video import level_task, terrain_label
+    for level in (1, 2, 3, 4):
+        task, env = level_task(TaskConfig(terrain="slope", num_envs=1, assist="none", pose="back"), level)
+        try:
+            x, y, _ = task.spawn[env]
+            rise = task.terrain.height_at(np.array([x + 0.1, x - 0.1]), np.array([y, y]))
+            assert np.degrees(np.arctan((rise[0] - rise[1]) / 0.2)) == pytest.approx(5.0 * level, abs=1e-6)
+            assert terrain_label(task, env) == f"slope {5 * level} deg"
+        finally:
+            task.backend.close()
+
+
+@pytest.mark.parametrize("backend", ["mujoco", "pybullet"])
+def test_render_level_shows_the_steeper_ground(backend, tmp_path):
+    """The camera follows the env on the chosen row: the 20 deg start does not look like the 5 deg one."""
+    first = [_decode(render_episode(None, backend, "back", tmp_path / f"l{lv}.webm", terrain="slope", level=lv,
+                                    seconds=0.1, width=160, height=120))[0][0].astype(float) for lv in (1, 4)]
+    assert np.abs(first[0] - first[1]).mean() > 5
+
+
 @pytest.fixture(scope="module")
 def tiny_checkpoint(tmp_path_factory):
     import baselines
