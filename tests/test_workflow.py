@@ -95,6 +95,27 @@ def test_render_level_shows_the_steeper_ground(backend, tmp_path):
     assert np.abs(first[0] - first[1]).mean() > 5
 
 
+SHIPPED_VIDEO_SECONDS = {f"{kind}_{pose}_{backend}.webm": secs for kind, secs_by in
+                         (("ftsr", {"mujoco": 4, "pybullet": 8}), ("slope20", {"mujoco": 5, "pybullet": 8}))
+                         for pose in ("front", "back", "left", "right") for backend, secs in secs_by.items()}
+SHIPPED_VIDEO_SECONDS.update({f"walk_pretrain_standing_{b}.webm": 4 for b in ("mujoco", "pybullet")})
+
+
+def test_shipped_videos_are_the_readme_s():
+    """Every file in videos/ is listed in the README's videos section and decodes as stated
+    there: 320x240, 25 fps, its length in seconds, and no blank frame."""
+    root = Path(__file__).resolve().parents[1]
+    assert sorted(p.name for p in (root / "videos").glob("*.webm")) == sorted(SHIPPED_VIDEO_SECONDS)
+    section = (root / "README.md").read_text().split("### Videos")[1].split("\n### ")[0]
+    for name, secs in SHIPPED_VIDEO_SECONDS.items():
+        kind, pose, backend = name.removesuffix(".webm").rsplit("_", 2)
+        listed = name if kind == "walk_pretrain" else f"{kind}_{{front,back,left,right}}_{backend}.webm"
+        assert f"`{listed}`" in section, listed
+        frames, fps = _decode(root / "videos" / name)
+        assert fps == pytest.approx(25) and len(frames) == 25 * secs, name
+        assert frames[0].shape == (240, 320, 3) and min(f.std() for f in frames) > 5, name
+
+
 @pytest.fixture(scope="module")
 def tiny_checkpoint(tmp_path_factory):
     import baselines
