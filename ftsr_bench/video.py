@@ -10,7 +10,7 @@ import numpy as np
 from .atomic import replacing
 from .config import TaskConfig
 from .task import FallRecoveryTask
-from .terrain import MAX_SLOPE_DEG, spawn_type_of
+from .terrain import MAX_SLOPE_DEG, TERRAIN_TYPES, spawn_type_of
 
 FPS = 25   # every second policy step (50 Hz)
 
@@ -43,7 +43,7 @@ def level_task(cfg: TaskConfig, level: int) -> tuple[FallRecoveryTask, int]:
         raise ValueError(f"terrain level {level!r} out of range; valid: 1..{levels}")
     if level > 1 and spawn_type_of(cfg.terrain) is None:
         raise ValueError(f"a terrain level needs a one-type terrain, not {cfg.terrain!r}; "
-                         f"valid: flat, slope, steps, discrete, rough")
+                         f"valid: {', '.join(TERRAIN_TYPES)}")
     task = FallRecoveryTask(dataclasses.replace(cfg, num_envs=level))
     return task, level - 1
 
