@@ -82,6 +82,7 @@ def test_bad_input_one_line_exit_2(args, needle, tmp_path):
     lines = [l for l in r.stderr.strip().splitlines() if l.strip()]
     assert len(lines) == 1 and needle in lines[0], r.stderr
     assert not (tmp_path / "config.json").exists()   # nothing written
+    assert not list(tmp_path.glob("*.webm"))          # nor a video, half-written or whole
 
 
 def test_corrupt_checkpoint_exit_2(tmp_path):
