@@ -26,7 +26,7 @@ def level_keys(terrain, tiles) -> np.ndarray:
     steps)."""
     tiles = np.asarray(tiles, dtype=np.int64)
     types = np.array(terrain.tile_types())[tiles]
-    level = (tiles % terrain.levels + 1).astype(str)
+    level = terrain.tile_levels(tiles).astype(str)
     if len(set(types.tolist())) == 1:
         return level
     return np.char.add(np.char.add(types, "/"), level)

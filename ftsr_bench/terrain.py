@@ -112,6 +112,10 @@ class Terrain:
     def tile_types(self) -> tuple[str, ...]:
         return tuple(t for t in self.types for _ in range(self.levels))
 
+    def tile_levels(self, tiles) -> np.ndarray:
+        """The difficulty row of each tile index, 1 = easiest (difficulty d = row / levels)."""
+        return np.asarray(tiles, dtype=np.int64) % self.levels + 1
+
     def spawn_points(self, num_envs: int, only_type: str | None = None,
                      block: int = 1) -> tuple[np.ndarray, np.ndarray]:
         """Env i spawns at the centre of tile (i // block) mod num_tiles (of `only_type` if

@@ -52,7 +52,7 @@ def terrain_label(task: FallRecoveryTask, env: int) -> str:
     """`flat`, `slope 20 deg`, `steps d=0.50`: the tile type under env and its difficulty."""
     t = task.terrain
     k = int(task.tile[env])
-    ttype, d = t.tile_types()[k], (k % t.levels + 1) / t.levels
+    ttype, d = t.tile_types()[k], t.tile_levels(k) / t.levels
     if ttype == "flat":
         return "flat"
     if ttype == "slope":
