@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import io
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -98,11 +99,21 @@ def load(path):
     if not path.is_file():
         raise CheckpointError(f"checkpoint {str(path)!r} does not exist")
     def corrupt(e):
-        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        text = str(e).strip()
+        # torch's safe unpickler wraps its reason in a paragraph of advice; keep only the reason
+        if "WeightsUnpickler error:" in text:
+            reason = text.split("WeightsUnpickler error:", 1)[1].split("Check the documentation", 1)[0]
+            reason = reason.split(" Please use", 1)[0]   # not the advice to allow the global
+            text = "the safe unpickler refused it: " + " ".join(reason.split())
+        first = text.splitlines()[0] if text else type(e).__name__
         return CheckpointError(f"checkpoint {str(path)!r} is corrupt or not an ftsr-bench checkpoint "
                                f"({first[:160]})")
     try:
-        outer = torch.load(path, map_location="cpu", weights_only=True)
+        with warnings.catch_warnings():
+            # a foreign pickle (protocol > 2) makes torch warn before it refuses it: the error
+            # below is the one line the user needs
+            warnings.filterwarnings("ignore", message="Detected pickle protocol", category=UserWarning)
+            outer = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # noqa: BLE001 - any unpickling failure means the same to the user
         raise corrupt(e) from None
     if not isinstance(outer, dict) or outer.get("format") != FORMAT or not isinstance(outer.get("payload"), bytes):

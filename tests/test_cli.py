@@ -93,6 +93,20 @@ def test_corrupt_checkpoint_exit_2(tmp_path):
     assert not (tmp_path / "out.json").exists()     # nothing written half-way
 
 
+def test_foreign_pickle_checkpoint_is_one_line_naming_the_reason(tmp_path):
+    """A plain pickle (protocol 4 or 5) once printed torch's protocol warning and its paragraph
+    of advice before our error: the user gets one line with the unpickler's own reason."""
+    import pickle
+    p = tmp_path / "plain.pkl"
+    p.write_bytes(pickle.dumps([1, 2, 3]))
+    r = cli("eval", "--checkpoint", str(p))
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    assert "is corrupt or not an ftsr-bench checkpoint" in lines[0], lines
+    assert "(the safe unpickler refused it: Unsupported operand" in lines[0], lines
+
+
 def test_bench_sim_json(tmp_path):
     out = tmp_path / "b.json"
     r = cli("bench-sim", "--num-envs", "8", "--steps", "20", "--json", str(out))

@@ -160,7 +160,9 @@ def test_tampered_and_foreign_checkpoints_refused(tmp_path):
             return (print, ("pwned",))
     evil = tmp_path / "evil.pt"
     torch.save({"format": "ftsr-bench/1", "x": Evil()}, evil)
-    with pytest.raises(checkpoint.CheckpointError):
+    # the unpickler's reason, without torch's advice to allow the global
+    refused = r"\(the safe unpickler refused it: Unsupported global: GLOBAL print was not an allowed global by default\.\)$"
+    with pytest.raises(checkpoint.CheckpointError, match=refused):
         checkpoint.load(evil)
     foreign = tmp_path / "foreign.pt"
     torch.save({"model": torch.zeros(3)}, foreign)
@@ -247,7 +249,7 @@ def test_max_std_projects_the_std_after_each_step_and_none_leaves_it():
         a.compute_advantages(b)
         stats = a.update(b)
         assert check(a.policy.std().detach()), (cap, a.policy.std())
-        assert stats["policy_std"] == pytest.approx(float(a.policy.std().mean()))
+        assert stats["policy_std"] == pytest.approx(float(a.policy.std().detach().mean()))
     with pytest.raises(ValueError, match="max_std"):
         PPOConfig(max_std=0.01)
 
