@@ -106,6 +106,7 @@ def load(path):
             reason = reason.split(" Please use", 1)[0]   # not the advice to allow the global
             text = "the safe unpickler refused it: " + " ".join(reason.split())
         first = text.splitlines()[0] if text else type(e).__name__
+        first = first.split(". ", 1)[0]   # the reason, not what follows (miniz: "This is an internal ...")
         return CheckpointError(f"checkpoint {str(path)!r} is corrupt or not an ftsr-bench checkpoint "
                                f"({first[:160]})")
     try:

@@ -319,6 +319,8 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
             raise ValueError(f"reset_std {','.join(map(str, reset_std))} has {len(reset_std)} values; valid: one, "
                              f"or {n_joints} (one per joint of {task_cfg.robot!r}, in the action order)")
     out.mkdir(parents=True, exist_ok=True)
+    if resume and not last.exists():   # resume-or-start, so a restarted job needs no other flag
+        log(f"resume: no {last} yet, starting a fresh run")
     if resume and last.exists():
         d, task_cfg, ppo_cfg = checkpoint.load(last)
     env, learner = build(method, task_cfg, ppo_cfg, seed)

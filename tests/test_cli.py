@@ -93,6 +93,19 @@ def test_corrupt_checkpoint_exit_2(tmp_path):
     assert not (tmp_path / "out.json").exists()     # nothing written half-way
 
 
+def test_truncated_checkpoint_names_the_zip_error_only(tmp_path):
+    """A checkpoint cut short: one line, the archive's reason, none of torch's advice after it."""
+    from pathlib import Path
+    shipped = Path(__file__).resolve().parents[1] / "checkpoints" / "ftsr_wheeled_biped.pt"
+    p = tmp_path / "cut.pt"
+    p.write_bytes(shipped.read_bytes()[:300_000])
+    r = cli("eval", "--checkpoint", str(p))
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].endswith("(PytorchStreamReader failed reading zip archive: "
+                                                 "failed finding central directory)"), r.stderr
+
+
 def test_foreign_pickle_checkpoint_is_one_line_naming_the_reason(tmp_path):
     """A plain pickle (protocol 4 or 5) once printed torch's protocol warning and its paragraph
     of advice before our error: the user gets one line with the unpickler's own reason."""

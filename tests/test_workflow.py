@@ -289,6 +289,25 @@ def test_bfloat16_on_a_cpu_without_bf16_is_warned(tmp_path, monkeypatch, native)
     assert len(warned) == (0 if native else 1), said
 
 
+def test_resume_without_a_checkpoint_says_it_starts_fresh(tmp_path):
+    """--resume is resume-or-start: into a directory with no checkpoint_last.pt it trains from
+    scratch, and says so once (a mistyped --out would otherwise pass unnoticed); a second
+    --resume into the same directory then continues from the checkpoint the first one wrote."""
+    import baselines
+    import ftsr_bench.train as tr
+    m = baselines.get("ftsr")
+    task_cfg, ppo_cfg = tr.configs_for(m, "wheeled_biped", "mujoco", "flat", 8, 1, 0)
+    said = []
+    learner = tr.train(m, task_cfg, ppo_cfg, 1, tmp_path / "run", resume=True, progress=False, log=said.append)
+    assert learner.iteration == 1
+    assert [s for s in said if "starting a fresh run" in s] == [
+        f"resume: no {tmp_path / 'run' / 'checkpoint_last.pt'} yet, starting a fresh run"], said
+    said.clear()
+    learner = tr.train(m, task_cfg, ppo_cfg, 2, tmp_path / "run", resume=True, progress=False, log=said.append)
+    assert learner.iteration == 2 and not [s for s in said if "fresh run" in s], said
+    assert any(s.startswith("resumed from") and "at iteration 1" in s for s in said), said
+
+
 def test_periodic_eval_is_the_protocol_on_the_current_policy(tmp_path):
     """--eval-every: eval.csv gets one row per evaluation, and its success is what `ftsr-bench
     eval` reports for the checkpoint of that iteration (same protocol, seed and episodes); a
