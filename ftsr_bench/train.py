@@ -299,14 +299,15 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
                          f"{', '.join(backends.BACKENDS)}")
     out = Path(out)
     last = out / "checkpoint_last.pt"
-    if resume and last.exists() and reset_std is not None:
+    resuming = resume and last.exists()   # resume-or-start: with no checkpoint yet, a fresh run
+    if resuming and reset_std is not None:
         raise ValueError(f"reset_std {reset_std} does not apply to a resume (it continues the saved std "
                          f"of {last}); valid: --reset-std S with --init-from CKPT and no --resume")
     if reset_std is not None and not init_from:
         raise ValueError(f"reset_std {reset_std} needs init_from (a checkpoint to continue); valid: "
                          "--reset-std S together with --init-from CKPT")
     warm_start = None   # (dict, TaskConfig, PPOConfig) of init_from, read once
-    if init_from and not (resume and last.exists()):
+    if init_from and not resuming:
         warm_start = checkpoint.load(init_from)
         # the warm start takes every tensor whose shape matches: another robot's would fill some
         # hidden layers and nothing else, silently
@@ -319,15 +320,15 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
             raise ValueError(f"reset_std {','.join(map(str, reset_std))} has {len(reset_std)} values; valid: one, "
                              f"or {n_joints} (one per joint of {task_cfg.robot!r}, in the action order)")
     out.mkdir(parents=True, exist_ok=True)
-    if resume and not last.exists():   # resume-or-start, so a restarted job needs no other flag
+    if resume and not resuming:   # said, so a mistyped --out does not pass unnoticed
         log(f"resume: no {last} yet, starting a fresh run")
-    if resume and last.exists():
+    if resuming:
         d, task_cfg, ppo_cfg = checkpoint.load(last)
     env, learner = build(method, task_cfg, ppo_cfg, seed)
     if ppo_cfg.update_precision == "bfloat16" and cpu_bf16_matmul() is False:
         log("warning: update_precision bfloat16 on a CPU without " + " / ".join(BF16_CPU_FLAGS)
             + ": the update runs ~4x slower than float32 here (README, \"Learner timing\")")
-    if resume and last.exists():
+    if resuming:
         learner.load_state_dict(d["state"])
         if "env_state" in d.get("extra", {}) and hasattr(env.task, "load_full_state"):
             env.task.load_full_state(d["extra"]["env_state"])
