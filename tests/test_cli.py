@@ -1,4 +1,6 @@
 import json
+import pickle
+import re
 import subprocess
 import sys
 
@@ -85,39 +87,33 @@ def test_bad_input_one_line_exit_2(args, needle, tmp_path):
     assert not list(tmp_path.glob("*.webm"))          # nor a video, half-written or whole
 
 
-def test_corrupt_checkpoint_exit_2(tmp_path):
-    p = tmp_path / "c.pt"
-    p.write_bytes(b"not a checkpoint at all")
-    r = cli("eval", "--checkpoint", str(p), "--json", str(tmp_path / "out.json"))
-    assert r.returncode == 2 and "corrupt" in r.stderr
-    assert not (tmp_path / "out.json").exists()     # nothing written half-way
-
-
-def test_truncated_checkpoint_names_the_zip_error_only(tmp_path):
-    """A checkpoint cut short: one line, the archive's reason, none of torch's advice after it."""
+def _truncated_shipped_checkpoint():
     from pathlib import Path
     shipped = Path(__file__).resolve().parents[1] / "checkpoints" / "ftsr_wheeled_biped.pt"
-    p = tmp_path / "cut.pt"
-    p.write_bytes(shipped.read_bytes()[:300_000])
-    r = cli("eval", "--checkpoint", str(p))
-    assert r.returncode == 2, r.stderr
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].endswith("(PytorchStreamReader failed reading zip archive: "
-                                                 "failed finding central directory)"), r.stderr
+    return shipped.read_bytes()[:300_000]
 
 
-def test_foreign_pickle_checkpoint_is_one_line_naming_the_reason(tmp_path):
-    """A plain pickle (protocol 4 or 5) once printed torch's protocol warning and its paragraph
-    of advice before our error: the user gets one line with the unpickler's own reason."""
-    import pickle
-    p = tmp_path / "plain.pkl"
-    p.write_bytes(pickle.dumps([1, 2, 3]))
-    r = cli("eval", "--checkpoint", str(p))
+UNPICKLER_REFUSED = r"\(the safe unpickler refused it: Unsupported operand \d+\)"
+
+
+@pytest.mark.parametrize("content,reason", [
+    # text: the safe unpickler's reason, not its paragraph of advice
+    (lambda: b"not a checkpoint at all", UNPICKLER_REFUSED),
+    # cut short: the archive's reason, none of torch's miniz advice after it
+    (_truncated_shipped_checkpoint,
+     r"\(PytorchStreamReader failed reading zip archive: failed finding central directory\)"),
+    # a plain pickle (protocol 4 or 5) once printed torch's protocol warning before our error
+    (lambda: pickle.dumps([1, 2, 3]), UNPICKLER_REFUSED),
+], ids=["text", "truncated", "plain-pickle"])
+def test_corrupt_checkpoint_one_line_exit_2(tmp_path, content, reason):
+    p = tmp_path / "c.pt"
+    p.write_bytes(content())
+    r = cli("eval", "--checkpoint", str(p), "--json", str(tmp_path / "out.json"))
     assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1, r.stderr
-    assert "is corrupt or not an ftsr-bench checkpoint" in lines[0], lines
-    assert "(the safe unpickler refused it: Unsupported operand" in lines[0], lines
+    assert re.search(r"is corrupt or not an ftsr-bench checkpoint " + reason + "$", lines[0]), lines
+    assert not (tmp_path / "out.json").exists()     # nothing written half-way
 
 
 def test_bench_sim_json(tmp_path):
