@@ -1,8 +1,12 @@
+import contextlib
+import io
 import json
 import pickle
 import re
 import subprocess
 import sys
+import warnings
+from pathlib import Path
 
 import pytest
 
@@ -10,6 +14,27 @@ import pytest
 def cli(*args, timeout=300):
     return subprocess.run([sys.executable, "-m", "ftsr_bench.cli", *args], capture_output=True, text=True,
                           timeout=timeout)
+
+
+def cli_in_process(*args):
+    """`main(args)` in this process: (exit code, stderr, warnings a subprocess would print).
+
+    A subprocess spends ~3 s importing torch, MuJoCo and PyBullet; the table of bad inputs below
+    has ~50 rows. Warnings are recorded, not printed here, so they are returned: in a subprocess
+    each would be an extra stderr line (DeprecationWarnings excepted: hidden there by default).
+    """
+    from ftsr_bench.cli import main
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()), \
+            warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            code = main(list(args))
+        except SystemExit as e:   # argparse's errors
+            code = e.code
+    shown = [f"{w.category.__name__}: {w.message}" for w in caught
+             if not issubclass(w.category, (DeprecationWarning, PendingDeprecationWarning))]
+    return code, err.getvalue(), shown
 
 
 @pytest.mark.parametrize("args,needle", [
@@ -79,16 +104,32 @@ def test_bad_input_one_line_exit_2(args, needle, tmp_path):
         import shutil
         shutil.copy("checkpoints/ftsr_wheeled_biped.pt", tmp_path / "checkpoint_last.pt")
         args = [a.replace("{tmp}", str(tmp_path)) for a in args]
-    r = cli(*args)
-    assert r.returncode == 2, r.stderr
-    lines = [l for l in r.stderr.strip().splitlines() if l.strip()]
-    assert len(lines) == 1 and needle in lines[0], r.stderr
+    code, stderr, shown = cli_in_process(*args)
+    assert code == 2, stderr
+    lines = [l for l in stderr.strip().splitlines() if l.strip()]
+    assert len(lines) == 1 and needle in lines[0], stderr
+    assert not shown, shown
     assert not (tmp_path / "config.json").exists()   # nothing written
     assert not list(tmp_path.glob("*.webm"))          # nor a video, half-written or whole
 
 
+@pytest.mark.parametrize("args,needle", [
+    (["train", "--terrain", "lava"], "valid choices: flat, slope"),                    # argparse's error
+    (["train", "--reset-std", "0.3", "--iterations", "1"], "needs init_from"),           # a config's error
+])
+def test_console_script_bad_input_one_line_exit_2(args, needle, tmp_path):
+    # the installed `ftsr-bench` (what `make demo` runs), in a fresh process: its imports print nothing
+    script = Path(sys.executable).with_name("ftsr-bench")
+    assert script.exists(), f"{script}: the package's console script is not installed"
+    r = subprocess.run([str(script), *args, "--out", str(tmp_path / "run")], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("ftsr-bench: error: ") and needle in lines[0], r.stderr
+    assert not (tmp_path / "run").exists()
+
+
 def _truncated_shipped_checkpoint():
-    from pathlib import Path
     shipped = Path(__file__).resolve().parents[1] / "checkpoints" / "ftsr_wheeled_biped.pt"
     return shipped.read_bytes()[:300_000]
 
