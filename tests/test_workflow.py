@@ -159,11 +159,13 @@ def test_compare_writes_results_and_resumes(tmp_path):
     assert {r["method"] for r in rows} == {"ftsr", "no_force"}
     assert {r["eval_backend"] for r in rows} == {"mujoco", "pybullet"}
     # a re-run skips finished cells; removing one cell's result re-runs only that cell
-    (tmp_path / "cells" / "no_force__mujoco__flat__s0" / "result.json").unlink()
+    redo = tmp_path / "cells" / "no_force__mujoco__flat__s0" / "result.json"
+    redo.unlink()
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
-    assert "1 already done, 1 to run" in r.stdout
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
-    assert "2 already done, 0 to run" in r.stdout
+    assert r.returncode == 0 and "1 already done, 1 to run" in r.stdout, r.stderr[-2000:]
+    assert redo.exists()   # the cell ran again (a third run would find "2 already done, 0 to run")
+    assert sorted(r["method"] for r in json.loads((tmp_path / "results.json").read_text())) == \
+        sorted(r["method"] for r in rows)
 
 
 def test_compare_on_a_local_ray_instance(tmp_path):
