@@ -112,6 +112,15 @@ def _load_ground(c, pb, ground, offset=(0.0, 0.0)):
     return body
 
 
+def _pybullet():
+    """The pybullet module, imported without the "pybullet build time: ..." line its C code
+    prints on stderr in every process that imports it (the main one and each worker)."""
+    from ftsr_bench.quiet import c_stderr_silenced
+    with c_stderr_silenced():
+        import pybullet
+    return pybullet
+
+
 def _client(pb):
     from pybullet_utils import bullet_client
     c = bullet_client.BulletClient(connection_mode=pb.DIRECT)
@@ -126,7 +135,7 @@ class _Sim:
     `_Robot` (flat ground: one plane shared by all)."""
 
     def __init__(self, spec, flat: bool):
-        import pybullet as pb
+        pb = _pybullet()
         self.pb, self.spec = pb, spec
         c = self.c = _client(pb)
         self.plane = _load_ground(c, pb, (None, None, 0.0)) if flat else None   # shared by all robots

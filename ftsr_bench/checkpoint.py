@@ -96,6 +96,10 @@ def save(path, method: str, task_cfg: TaskConfig, ppo_cfg: PPOConfig, learner_st
 def load(path):
     """-> (dict, TaskConfig, PPOConfig). Raises CheckpointError with a one-line reason."""
     path = Path(path)
+    if path.is_dir():   # e.g. a run directory: name the file it holds
+        hint = f"; valid: a checkpoint file, e.g. {str(path / 'checkpoint_last.pt')!r}" \
+            if (path / "checkpoint_last.pt").is_file() else "; valid: a checkpoint file"
+        raise CheckpointError(f"checkpoint {str(path)!r} is a directory{hint}")
     if not path.is_file():
         raise CheckpointError(f"checkpoint {str(path)!r} does not exist")
     def corrupt(e):

@@ -329,7 +329,8 @@ def main(argv=None):
     try:
         return _dispatch(args)
     except (ValueError, FileNotFoundError, RuntimeError) as e:
-        sys.stderr.write(f"ftsr-bench: error: {str(e).splitlines()[0] if str(e) else type(e).__name__}\n")
+        first = next((line.strip() for line in str(e).splitlines() if line.strip()), type(e).__name__)
+        sys.stderr.write(f"ftsr-bench: error: {first}\n")
         return 2
 
 

@@ -163,6 +163,9 @@ def _parse_list(text, valid, what):
             raise ValueError(f"unknown {what} {x!r}; valid choices: {', '.join(valid)}")
     if not items:
         raise ValueError(f"no {what} given; valid choices: {', '.join(valid)}")
+    dup = next((x for i, x in enumerate(items) if x in items[:i]), None)
+    if dup is not None:   # two cells of one name would train in one directory at once
+        raise ValueError(f"{what} {dup!r} given twice in {text!r}; valid: distinct names")
     return items
 
 
@@ -173,6 +176,9 @@ def compare(args) -> int:
     methods = _parse_list(args.methods, tuple(baselines.METHODS), "method")
     backends_ = _parse_list(args.backends, BACKENDS, "backend")
     terrains = _parse_list(args.terrains, TERRAIN_NAMES, "terrain")
+    executor = getattr(args, "executor", "local")
+    if getattr(args, "address", None) is not None and executor != "ray":
+        raise ValueError(f"address {args.address!r} is for a Ray cluster; valid: --address with --executor ray")
     out = Path(args.out)
     (out / "cells").mkdir(parents=True, exist_ok=True)
     cells = []
@@ -185,7 +191,6 @@ def compare(args) -> int:
     todo = [c for c in cells if not (Path(c["dir"]) / "result.json").exists()]
     print(f"compare: {len(cells)} cells, {len(cells) - len(todo)} already done, {len(todo)} to run")
     results = [json.loads((Path(c["dir"]) / "result.json").read_text()) for c in cells if c not in todo]
-    executor = getattr(args, "executor", "local")
     if executor == "ray":
         from .ray_executor import run_cells_on_ray
         results += run_cells_on_ray(todo, args.address)

@@ -71,6 +71,7 @@ Training-only options (`TaskConfig`; the evaluation protocol switches them all o
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import numpy as np
 
@@ -409,7 +410,7 @@ class FallRecoveryTask:
     def _urdf_joints(self) -> dict:
         """Each spec joint's `<joint>` element text in the URDF ("" when absent), read once."""
         if not hasattr(self, "_urdf_joint_text"):
-            text = open(self.spec.urdf_path).read()
+            text = Path(self.spec.urdf_path).read_text()
             found = {j: re.search(rf'<joint name="{j}"[^>]*>.*?</joint>', text, re.S) for j in self.spec.joint_names}
             self._urdf_joint_text = {j: m.group(0) if m else "" for j, m in found.items()}
         return self._urdf_joint_text

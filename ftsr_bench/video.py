@@ -9,6 +9,7 @@ import numpy as np
 
 from .atomic import replacing
 from .config import TaskConfig
+from .quiet import c_stderr_silenced
 from .task import FallRecoveryTask
 from .terrain import MAX_SLOPE_DEG, TERRAIN_TYPES, spawn_type_of
 
@@ -18,7 +19,8 @@ FPS = 25   # every second policy step (50 Hz)
 def _writer(path: Path, width: int, height: int):
     import cv2
     for fourcc in ("VP90", "VP80"):
-        w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), FPS, (width, height))
+        with c_stderr_silenced():   # OpenCV's note on the WebM fourcc, from C
+            w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), FPS, (width, height))
         if w.isOpened():
             return w
     raise RuntimeError("OpenCV cannot encode VP9 or VP8 WebM here")

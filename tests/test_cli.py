@@ -21,7 +21,8 @@ def cli_in_process(*args):
 
     A subprocess spends ~3 s importing torch, MuJoCo and PyBullet; the table of bad inputs below
     has ~50 rows. Warnings are recorded, not printed here, so they are returned: in a subprocess
-    each would be an extra stderr line (DeprecationWarnings excepted: hidden there by default).
+    each would be an extra stderr line (Deprecation and Resource warnings excepted: hidden there by
+    default; a ResourceWarning may also come from any earlier test's garbage).
     """
     from ftsr_bench.cli import main
     err = io.StringIO()
@@ -32,8 +33,8 @@ def cli_in_process(*args):
             code = main(list(args))
         except SystemExit as e:   # argparse's errors
             code = e.code
-    shown = [f"{w.category.__name__}: {w.message}" for w in caught
-             if not issubclass(w.category, (DeprecationWarning, PendingDeprecationWarning))]
+    hidden = (DeprecationWarning, PendingDeprecationWarning, ResourceWarning)   # a subprocess's default filters
+    shown = [f"{w.category.__name__}: {w.message}" for w in caught if not issubclass(w.category, hidden)]
     return code, err.getvalue(), shown
 
 
@@ -98,12 +99,23 @@ def cli_in_process(*args):
     (["render", "--terrain", "slope", "--level", "5", "--out", "{tmp}/x.webm"], "terrain level 5 out of range; valid: 1..4"),
     (["render", "--terrain", "mixed", "--level", "2", "--out", "{tmp}/x.webm"], "needs a one-type terrain, not 'mixed'"),
     (["eval", "--checkpoint", "/nonexistent/ckpt.pt"], "does not exist"),
+    (["eval", "--checkpoint", "checkpoints"], "'checkpoints' is a directory; valid: a checkpoint file"),
+    (["export", "--checkpoint", "checkpoints/ftsr_wheeled_biped.pt", "--out", "{tmp}/policy.onnx"],
+     "does not fit format 'torchscript'; valid: a path ending in .pt or .ts, or --format onnx for .onnx"),
+    (["export", "--checkpoint", "checkpoints/ftsr_wheeled_biped.pt", "--format", "onnx", "--out", "{tmp}/policy.txt"],
+     "does not fit format 'onnx'; valid: a path ending in .onnx"),
+    (["compare", "--methods", "ftsr,ftsr", "--out", "{tmp}"], "method 'ftsr' given twice in 'ftsr,ftsr'; valid: distinct names"),
+    (["compare", "--terrains", "flat,slope,flat", "--out", "{tmp}"], "terrain 'flat' given twice"),
+    (["compare", "--address", "10.0.0.1:6379", "--out", "{tmp}"],
+     "address '10.0.0.1:6379' is for a Ray cluster; valid: --address with --executor ray"),
+    (["eval", "--checkpoint", "{tmp}"], "is a directory; valid: a checkpoint file, e.g. '{tmp}/checkpoint_last.pt'"),
 ])
 def test_bad_input_one_line_exit_2(args, needle, tmp_path):
-    if "{tmp}" in args:   # a run directory to resume: the shipped checkpoint as its last one
+    if any("{tmp}" in a for a in args):   # a run directory to resume: the shipped checkpoint as its last one
         import shutil
         shutil.copy("checkpoints/ftsr_wheeled_biped.pt", tmp_path / "checkpoint_last.pt")
         args = [a.replace("{tmp}", str(tmp_path)) for a in args]
+        needle = needle.replace("{tmp}", str(tmp_path))
     code, stderr, shown = cli_in_process(*args)
     assert code == 2, stderr
     lines = [l for l in stderr.strip().splitlines() if l.strip()]
@@ -111,6 +123,18 @@ def test_bad_input_one_line_exit_2(args, needle, tmp_path):
     assert not shown, shown
     assert not (tmp_path / "config.json").exists()   # nothing written
     assert not list(tmp_path.glob("*.webm"))          # nor a video, half-written or whole
+    assert not list(tmp_path.glob("policy*")) and not (tmp_path / "cells").exists()   # nor an export, nor cells
+
+
+def test_an_error_whose_text_starts_with_a_newline_still_names_its_reason(monkeypatch):
+    # e.g. a worker's traceback text: the line printed is the first with words on it
+    import ftsr_bench.cli as cli_mod
+
+    def fail(args):
+        raise RuntimeError("\n  the reason\nTraceback (most recent call last): ...")
+    monkeypatch.setattr(cli_mod, "_dispatch", fail)
+    code, stderr, _ = cli_in_process("bench-sim")
+    assert code == 2 and stderr == "ftsr-bench: error: the reason\n"
 
 
 @pytest.mark.parametrize("args,needle", [

@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import mujoco
 import numpy as np
 
@@ -55,7 +57,7 @@ def test_g1_has_23_actuated_joints():
     assert g1.num_joints == 23
     for locked in ("waist_roll_joint", "waist_pitch_joint", "left_wrist_pitch_joint", "right_wrist_yaw_joint"):
         assert locked not in g1.joint_names
-    assert "package://" not in open(g1.urdf_path).read()
+    assert "package://" not in Path(g1.urdf_path).read_text()
     be = backends.make("mujoco", g1, "flat", 1)
     assert be.model.nu == 23
     hinge = [be.model.joint(i).name for i in range(be.model.njnt) if be.model.jnt_type[i] == 3]

@@ -35,6 +35,21 @@ def test_render_webm_decodes_and_is_not_blank(backend, tmp_path):
     assert out.read_bytes()[:4] == b"\x1a\x45\xdf\xa3"   # EBML header: a Matroska/WebM file
 
 
+def test_render_and_pybullet_eval_print_nothing_on_stderr(tmp_path):
+    """A clean run says what it wrote and nothing else: no C library's lines on stderr
+    (OpenCV's FFmpeg note on the WebM fourcc; pybullet's build time, once per process)."""
+    script = Path(sys.executable).with_name("ftsr-bench")
+    out = tmp_path / "v.webm"
+    r = subprocess.run([str(script), "render", "--backend", "pybullet", "--seconds", "0.5", "--width", "64",
+                        "--height", "64", "--out", str(out)], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0 and r.stderr == "" and r.stdout == f"wrote {out}\n", (r.stdout, r.stderr)
+    assert out.read_bytes()[:4] == b"\x1a\x45\xdf\xa3"
+    r = subprocess.run([str(script), "eval", "--checkpoint", "checkpoints/ftsr_wheeled_biped.pt", "--backend",
+                        "pybullet", "--episodes", "4", "--num-envs", "4"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0 and r.stderr == "", r.stderr
+    assert json.loads(r.stdout)["episodes"] == 4
+
+
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 
 
