@@ -514,7 +514,14 @@ class FallRecoveryTask:
     # -- step ---------------------------------------------------------------------------------
     def step(self, actions):
         c, sp, n = self.cfg, self.spec, self.num_envs
-        a = np.clip(np.asarray(actions, dtype=np.float64), -c.action_clip, c.action_clip)
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != (n, self.J):
+            raise ValueError(f"actions shape {a.shape} is not valid; valid: {(n, self.J)} (num_envs, joints)")
+        if not np.isfinite(a).all():   # clipping keeps a NaN: it would reach the simulator as a target
+            bad = np.unique(np.nonzero(~np.isfinite(a))[0])
+            raise ValueError(f"actions of env(s) {bad[:8].tolist()} are not finite; valid: finite numbers "
+                             f"(clipped to +-{c.action_clip})")
+        a = np.clip(a, -c.action_clip, c.action_clip)
         a[self.t < self.unactuated_steps] = 0.0
         self.last_last_action[:] = self.last_action
         self.last_action[:] = self.action

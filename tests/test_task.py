@@ -176,6 +176,22 @@ def test_bad_config():
         TaskConfig(initial_stage=3)
 
 
+def test_bad_actions_are_refused_before_they_reach_the_simulator():
+    env = ftsr_bench.make_env(num_envs=2, seed=0)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"actions shape \(3, 8\) is not valid; valid: \(2, 8\)"):
+        env.step(np.zeros((3, 8)))
+    a = np.zeros((2, 8))
+    a[1, 4] = np.nan
+    with pytest.raises(ValueError, match=r"actions of env\(s\) \[1\] are not finite"):
+        env.step(a)
+    a[1, 4] = np.inf   # an infinite action is as wrong: clipping would hide it
+    with pytest.raises(ValueError, match="not finite"):
+        env.step(a)
+    obs, *_ = env.step(np.full((2, 8), 10.0))   # out of range but finite: clipped, as before
+    assert np.isfinite(obs).all()
+
+
 def test_a_subset_of_poses_is_sampled_alone():
     t = FallRecoveryTask(TaskConfig(num_envs=64, randomize=False, pose="front+back"))
     counts = np.bincount(t.pose_idx, minlength=4)
