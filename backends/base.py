@@ -48,10 +48,16 @@ def check_step_args(n, spec, joint_targets, wheel_velocity_targets, wrench, lift
         raise ValueError(f"joint_targets shape {jt.shape}, expected {(n, j)}")
     if wv.shape != (n, w):
         raise ValueError(f"wheel_velocity_targets shape {wv.shape}, expected {(n, w)}")
+    for name, arr in (("joint_targets", jt), ("wheel_velocity_targets", wv)):
+        if not np.isfinite(arr).all():   # a NaN target would be simulated, and the state with it
+            raise ValueError(f"{name} of env(s) {np.unique(np.nonzero(~np.isfinite(arr))[0])[:8].tolist()} "
+                             "are not finite; valid: finite numbers")
     if wrench is not None:
         f, t = (np.asarray(a, dtype=np.float64) for a in wrench)
         if f.shape != (n, 3) or t.shape != (n, 3):
             raise ValueError(f"wrench arrays must be {(n, 3)}, got {f.shape} and {t.shape}")
+        if not (np.isfinite(f).all() and np.isfinite(t).all()):
+            raise ValueError("wrench arrays are not finite; valid: finite forces (N) and torques (N m)")
         wrench = (f, t)
     if lift is not None:
         lift = np.asarray(lift, dtype=np.float64)

@@ -1,7 +1,8 @@
 """PettingZoo `ParallelEnv` view of the task: one agent per environment, `teacher_<i>` for
 the first 3/4 (observation [o_t, x_t]) and `student_<j>` for the rest (observation: the last
 H o_t, oldest first). An agent whose episode ends leaves `agents` (PettingZoo semantics); the
-episode is over when all have left."""
+episode is over when all have left. `step` takes one action of shape (joints,) per agent; an
+agent left out (or one that has left) gets a zero action, the default pose."""
 from __future__ import annotations
 
 import functools
@@ -69,6 +70,12 @@ class FallRecoveryParallelEnv(ParallelEnv):
         t = self.task
         a = np.zeros((t.num_envs, t.action_dim))
         for name, act in actions.items():
+            if name not in self._index:
+                raise ValueError(f"agent {name!r} is not valid; valid: {self.possible_agents[0]} .. "
+                                 f"{self.possible_agents[-1]} (possible_agents)")
+            act = np.asarray(act, dtype=np.float64)
+            if act.shape != (t.action_dim,):
+                raise ValueError(f"action of {name!r} has shape {act.shape}; valid: {(t.action_dim,)}")
             a[self._index[name]] = act
         obs, rew, term, trunc, info = t.step(a)
         live = self.agents

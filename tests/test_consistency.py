@@ -199,7 +199,8 @@ def test_lift_is_reduced_gravity(biped, name):
     """`step(..., lift=f)` cancels the fraction f of every body's weight at its CoM: a robot held
     in the air (PD-locked joints) falls at (1 - f) g and does not start to turn (no net torque
     about its CoM); f = 1 floats. The base mass is randomized on env 3, so the per-env mass is
-    what is lifted. Bad lift arrays are refused with the shape or range in the message."""
+    what is lifted. Bad lift arrays are refused with the shape or range in the message, and
+    non-finite targets or wrenches before they reach the simulator."""
     kw = {"num_workers": 1} if name == "pybullet" else {}
     n = 4
     be = backends.make(name, biped, "flat", n, **kw)
@@ -221,6 +222,12 @@ def test_lift_is_reduced_gravity(biped, name):
             be.step(*hold, lift=np.zeros(3))
         with pytest.raises(ValueError, match="lift fractions must be in"):
             be.step(*hold, lift=np.full(n, 1.5))
+        bad = hold[0].copy()
+        bad[2, 1] = np.nan
+        with pytest.raises(ValueError, match=r"joint_targets of env\(s\) \[2\] are not finite"):
+            be.step(bad, hold[1])
+        with pytest.raises(ValueError, match="wrench arrays are not finite"):
+            be.step(*hold, (np.full((n, 3), np.inf), np.zeros((n, 3))))
     finally:
         be.close()
 

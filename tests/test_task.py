@@ -190,6 +190,14 @@ def test_bad_actions_are_refused_before_they_reach_the_simulator():
         env.step(a)
     obs, *_ = env.step(np.full((2, 8), 10.0))   # out of range but finite: clipped, as before
     assert np.isfinite(obs).all()
+    par = ftsr_bench.make_parallel_env(num_envs=8)
+    par.reset(seed=0)
+    with pytest.raises(ValueError, match=r"agent 'nobody' is not valid; valid: teacher_0 .. student_1"):
+        par.step({"nobody": np.zeros(8)})
+    with pytest.raises(ValueError, match=r"action of 'student_0' has shape \(3,\); valid: \(8,\)"):
+        par.step({"student_0": np.zeros(3)})
+    with pytest.raises(ValueError, match="not finite"):
+        par.step({"teacher_2": np.full(8, np.nan)})
 
 
 def test_a_subset_of_poses_is_sampled_alone():
