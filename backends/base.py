@@ -38,6 +38,42 @@ class RobotState:
                                                   # step (numerical blow-up); its state is meaningless
 
 
+def check_reset_args(n, spec, env_ids, base_pos, base_quat, joint_pos, base_lin_vel=None, base_ang_vel=None,
+                     joint_vel=None):
+    """Validated `reset` arguments: env_ids distinct in [0, n); one row per id of each state array,
+    finite; base quaternions of unit norm (to 1e-3). A row count that numpy would broadcast
+    (one pose for several ids) is refused: it was accepted by one backend and not the other."""
+    ids = np.asarray(env_ids)
+    if ids.ndim != 1 or (ids.size and not np.issubdtype(ids.dtype, np.integer)):
+        raise ValueError(f"env_ids must be a 1-D array of integers, got shape {ids.shape} of {ids.dtype}")
+    ids = ids.astype(np.int64)
+    if ids.size and (ids.min() < 0 or ids.max() >= n):
+        raise ValueError(f"env_ids must be in [0, {n}), got {ids.min()} .. {ids.max()}")
+    if len(np.unique(ids)) != len(ids):
+        raise ValueError("env_ids must be distinct; valid: each env once per reset")
+    k, j = len(ids), spec.num_joints
+    out = []
+    for name, arr, cols in (("base_pos", base_pos, 3), ("base_quat", base_quat, 4), ("joint_pos", joint_pos, j),
+                            ("base_lin_vel", base_lin_vel, 3), ("base_ang_vel", base_ang_vel, 3),
+                            ("joint_vel", joint_vel, j)):
+        if arr is None:
+            if name in ("base_pos", "base_quat", "joint_pos"):
+                raise ValueError(f"{name} is required")
+            out.append(None)
+            continue
+        a = np.asarray(arr, dtype=np.float64)
+        if a.shape != (k, cols):
+            raise ValueError(f"{name} shape {a.shape}, expected {(k, cols)} (one row per env id)")
+        if not np.isfinite(a).all():
+            raise ValueError(f"{name} is not finite; valid: finite numbers")
+        out.append(a)
+    norm = np.linalg.norm(out[1], axis=1)
+    if k and np.abs(norm - 1).max() > 1e-3:
+        raise ValueError(f"base_quat norms {norm.min():.4g} .. {norm.max():.4g}; valid: unit quaternions "
+                         "(w, x, y, z)")
+    return (ids, *out)
+
+
 def check_step_args(n, spec, joint_targets, wheel_velocity_targets, wrench, lift=None):
     """Validated float64 arrays of `step`'s arguments. lift (N,) or None: the fraction of every
     robot body's weight that an upward force at its CoM cancels (gravity reduced per env)."""

@@ -17,7 +17,7 @@ import numpy as np
 from mujoco import batch as mjb
 
 from .actuation import actuate
-from .base import (PHYSICS_DT, Actuators, RobotState, check_params, check_step_args,
+from .base import (PHYSICS_DT, Actuators, RobotState, check_params, check_reset_args, check_step_args,
                    restitution_to_dampratio)
 
 ROBOT_CONTYPE, ROBOT_CONAFF = 2, 1     # robot geoms touch terrain, not each other
@@ -138,7 +138,8 @@ class MujocoBackend:
     # -- protocol ---------------------------------------------------------------------
     def reset(self, env_ids, base_pos, base_quat, joint_pos, base_lin_vel=None,
               base_ang_vel=None, joint_vel=None):
-        ids = np.asarray(env_ids, dtype=np.int64)
+        ids, base_pos, base_quat, joint_pos, base_lin_vel, base_ang_vel, joint_vel = check_reset_args(
+            self.num_envs, self.spec, env_ids, base_pos, base_quat, joint_pos, base_lin_vel, base_ang_vel, joint_vel)
         n = len(ids)
         if n == 0:
             return

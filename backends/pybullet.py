@@ -31,7 +31,7 @@ import os
 import numpy as np
 
 from .actuation import actuate
-from .base import PHYSICS_DT, Actuators, RobotState, check_params, check_step_args
+from .base import PHYSICS_DT, Actuators, RobotState, check_params, check_reset_args, check_step_args
 
 CONTACT_GROUND = -1
 TILE_MARGIN = 1.0  # m of heightfield loaded around each env's tile
@@ -509,6 +509,8 @@ class PybulletBackend:
     # -- protocol ---------------------------------------------------------------------------
     def reset(self, env_ids, base_pos, base_quat, joint_pos, base_lin_vel=None, base_ang_vel=None,
               joint_vel=None):
+        env_ids, base_pos, base_quat, joint_pos, base_lin_vel, base_ang_vel, joint_vel = check_reset_args(
+            self.num_envs, self.spec, env_ids, base_pos, base_quat, joint_pos, base_lin_vel, base_ang_vel, joint_vel)
         msgs = []
         for rows, local in self._local(env_ids):
             items = []

@@ -195,6 +195,31 @@ def test_pybullet_loads_the_tiles_the_task_spawns_on():
 
 
 @pytest.mark.parametrize("name", ["mujoco", "pybullet"])
+def test_both_backends_refuse_the_same_bad_resets(biped, name):
+    """One pose row for two ids was broadcast by MuJoCo and an IndexError in PyBullet; an id out
+    of range was skipped by PyBullet; a zero quaternion or a NaN position went to the engine."""
+    kw = {"num_workers": 1} if name == "pybullet" else {}
+    be = backends.make(name, biped, "flat", 2, **kw)
+    try:
+        pos = np.tile([0.0, 0.0, 0.5], (2, 1))
+        quat, q = np.tile([1.0, 0, 0, 0], (2, 1)), np.tile(biped.default_joint_pos, (2, 1))
+        ids = np.arange(2)
+        cases = [((ids, pos[:1], quat, q), r"base_pos shape \(1, 3\), expected \(2, 3\)"),
+                 ((np.array([5]), pos[:1], quat[:1], q[:1]), r"env_ids must be in \[0, 2\), got 5 .. 5"),
+                 ((np.array([1, 1]), pos, quat, q), "env_ids must be distinct"),
+                 ((ids, pos, np.zeros((2, 4)), q), "base_quat norms 0 .. 0; valid: unit quaternions"),
+                 ((ids, np.full((2, 3), np.nan), quat, q), "base_pos is not finite"),
+                 ((ids, pos, quat, q[:, :5]), r"joint_pos shape \(2, 5\), expected \(2, 8\)")]
+        for args, msg in cases:
+            with pytest.raises(ValueError, match=msg):
+                be.reset(*args)
+        be.reset(ids, pos, quat, q)   # the valid reset still works
+        np.testing.assert_allclose(be.state().base_pos, pos, atol=1e-6)
+    finally:
+        be.close()
+
+
+@pytest.mark.parametrize("name", ["mujoco", "pybullet"])
 def test_lift_is_reduced_gravity(biped, name):
     """`step(..., lift=f)` cancels the fraction f of every body's weight at its CoM: a robot held
     in the air (PD-locked joints) falls at (1 - f) g and does not start to turn (no net torque
