@@ -138,7 +138,8 @@ def test_augment_needs_an_env_with_mirror_maps_and_a_valid_name():
     import gymnasium as gym
     from ftsr_bench.learn.config import PPOConfig
     from ftsr_bench.learn.ppo import PPO
-    env = gym.vector.SyncVectorEnv([lambda: gym.make("Pendulum-v1")])
+    env = gym.vector.SyncVectorEnv([lambda: gym.make("Pendulum-v1")],
+                                   autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
     with pytest.raises(ValueError, match="mirror_maps"):
         PPO(env, PPOConfig(teacher_student=False, symmetry="augment"))
     with pytest.raises(ValueError, match="symmetry"):

@@ -21,6 +21,8 @@ from dataclasses import asdict
 
 import numpy as np
 import torch
+from gymnasium.spaces import Box
+from gymnasium.vector import AutoresetMode
 
 from .config import NETWORK_PRESETS, PPOConfig
 from .networks import ActorCritic, Normalizer, drop_latent_inputs, mlp, widen_critic_inputs
@@ -63,6 +65,16 @@ class PPO:
         torch.manual_seed(seed)
         self.num_envs = vec_env.num_envs
         act_space = vec_env.single_action_space
+        spaces = {"observation": vec_env.single_observation_space, "action": act_space}
+        for what, space in spaces.items():
+            if not isinstance(space, Box):
+                raise ValueError(f"PPO needs Box spaces; the env's {what} space is {space}")
+        # NEXT_STEP (Gymnasium's default) returns the reset observation one step after the
+        # episode's end, with reward 0: collect() would learn that step as a transition
+        mode = getattr(vec_env, "metadata", {}).get("autoreset_mode")
+        if mode != AutoresetMode.SAME_STEP:
+            raise ValueError(f"PPO needs a VectorEnv with SAME_STEP autoreset, got {mode}; valid: "
+                             "vector_kwargs={'autoreset_mode': AutoresetMode.SAME_STEP} in gymnasium.make_vec")
         self.action_dim = int(np.prod(act_space.shape))
         self.act_low = torch.as_tensor(act_space.low, dtype=torch.float32)
         self.act_high = torch.as_tensor(act_space.high, dtype=torch.float32)
@@ -105,8 +117,12 @@ class PPO:
             g = {k: self._t(v) for k, v in info["groups"].items()}
             g["is_student"] = torch.as_tensor(info["is_student"], device=self.device)
         else:
-            g = {"policy": self._t(obs).view(self.num_envs, -1),
-                 "is_student": torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)}
+            o = self._t(obs)
+            g = {"policy": o.reshape(o.shape[0], -1),   # any batch size (act), one row per observation
+                 "is_student": torch.zeros(o.shape[0], dtype=torch.bool, device=self.device)}
+        dims = getattr(self, "dims", None)   # set in __init__ from the env's first observations
+        if dims is not None and g["policy"].shape[1] != dims["policy"]:
+            raise ValueError(f"observations of shape {tuple(g['policy'].shape)}; valid: (batch, {dims['policy']})")
         return g
 
     def _mirror_maps(self, vec_env):
@@ -439,6 +455,8 @@ class PPO:
         return {}
 
     def learn(self, total_env_steps: int, callback=None):
+        if total_env_steps < 0:
+            raise ValueError(f"total_env_steps {total_env_steps} is not valid; valid: >= 0")
         per_iter = self.cfg.num_steps * self.num_envs
         for _ in range(math.ceil(total_env_steps / per_iter)):
             stats = self.iterate()
