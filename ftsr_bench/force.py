@@ -225,14 +225,21 @@ def assist_wrench(height, h_cmd, quat, iteration, cfg: ForceGuidanceConfig, scal
     `scale` replaces the time factor s when given (the adaptive schedule): a number, or one
     per env (N,) (the assist spread)."""
     height = np.asarray(height, dtype=np.float64)
+    h_cmd, quat = np.asarray(h_cmd, dtype=np.float64), np.asarray(quat, dtype=np.float64)
+    n = len(height) if height.ndim == 1 else -1
+    if n < 0 or h_cmd.shape != (n,) or quat.shape != (n, 4):
+        raise ValueError(f"assist_wrench shapes height {height.shape}, h_cmd {h_cmd.shape}, quat {quat.shape}; "
+                         "valid: (N,), (N,), (N, 4)")
     s = time_factor(iteration, cfg.t_tag) if scale is None else np.asarray(scale, dtype=np.float64)
+    if np.ndim(s) not in (0, 1) or (np.ndim(s) == 1 and np.shape(s) != (n,)):
+        raise ValueError(f"assist_wrench scale shape {np.shape(s)}; valid: a number or ({n},)")
     if cfg.withdraw == "height":    # s lowers the height the help reaches, not its magnitude
-        h_cmd = cfg.h_floor + s * (np.asarray(h_cmd, dtype=np.float64) - cfg.h_floor)
+        h_cmd = cfg.h_floor + s * (h_cmd - cfg.h_floor)
         s = 1.0
     gain = height_factor(height, h_cmd, cfg.mu) * s
     force = np.zeros((len(height), 3))
     force[:, 2] = gain * cfg.f_max
-    torque = (gain * cfg.t_max)[:, None] * upright_rotation_vector(np.asarray(quat, dtype=np.float64))
+    torque = (gain * cfg.t_max)[:, None] * upright_rotation_vector(quat)
     return force, torque
 
 

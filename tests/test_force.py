@@ -226,3 +226,13 @@ def test_adaptive_smoothing():
     w.update(0.0)
     w.update(1.0, weight=0.25)
     assert w.ema == pytest.approx(0.075)
+
+
+def test_assist_wrench_refuses_mismatched_shapes():
+    h = np.array([0.1, 0.2])
+    with pytest.raises(ValueError, match=r"height \(2,\), h_cmd \(3,\), quat \(2, 4\); valid: \(N,\), \(N,\), \(N, 4\)"):
+        assist_wrench(h, np.full(3, 0.6), np.repeat(UP, 2, 0), 0, CFG)
+    with pytest.raises(ValueError, match=r"quat \(2, 3\)"):
+        assist_wrench(h, np.full(2, 0.6), np.zeros((2, 3)), 0, CFG)
+    with pytest.raises(ValueError, match=r"scale shape \(3,\); valid: a number or \(2,\)"):
+        assist_wrench(h, np.full(2, 0.6), np.repeat(UP, 2, 0), 0, CFG, scale=np.ones(3))
