@@ -279,6 +279,17 @@ def valid_eval_backends(names) -> bool:
 WARM_START_LR_WARN = 3e-4
 
 
+def config_changes(given, saved) -> list[str]:
+    """'field given X, saved Y' for every field (nested ones dotted) where two configs differ."""
+    def flat(d, prefix=""):
+        out = {}
+        for k, v in d.items():
+            out.update(flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
+        return out
+    a, b = flat(checkpoint._plain(given)), flat(checkpoint._plain(saved))
+    return [f"{k} given {a.get(k)!r}, saved {b.get(k)!r}" for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
+
+
 def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, resume: bool = False,
           init_from: str | None = None, checkpoint_every: int = 50, keep_every: int = 100,
           progress: bool = True, log=print, reset_std: float | tuple[float, ...] | None = None, eval_every: int = 0,
@@ -323,7 +334,16 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
     if resume and not resuming:   # said, so a mistyped --out does not pass unnoticed
         log(f"resume: no {last} yet, starting a fresh run")
     if resuming:
-        d, task_cfg, ppo_cfg = checkpoint.load(last)
+        d, saved_task, saved_ppo = checkpoint.load(last)
+        if d["method"] != method.name:   # another learner's state does not load (torch's error said only that)
+            raise ValueError(f"{last} is a {d['method']!r} run; method {method.name!r} cannot resume it; valid: "
+                             f"--method {d['method']}, or another --out for a new run")
+        # an exact resume continues the run as saved: say which of this call's settings it ignores
+        changed = config_changes(task_cfg, saved_task) + config_changes(ppo_cfg, saved_ppo)
+        if changed:
+            log(f"resume: the run's saved configuration is kept; {len(changed)} setting(s) given here differ: "
+                + "; ".join(changed[:4]) + ("; ..." if len(changed) > 4 else ""))
+        task_cfg, ppo_cfg = saved_task, saved_ppo
     env, learner = build(method, task_cfg, ppo_cfg, seed)
     if ppo_cfg.update_precision == "bfloat16" and cpu_bf16_matmul() is False:
         log("warning: update_precision bfloat16 on a CPU without " + " / ".join(BF16_CPU_FLAGS)

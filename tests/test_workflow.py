@@ -323,6 +323,27 @@ def test_resume_without_a_checkpoint_says_it_starts_fresh(tmp_path):
     learner = tr.train(m, task_cfg, ppo_cfg, 2, tmp_path / "run", resume=True, progress=False, log=said.append)
     assert learner.iteration == 2 and not [s for s in said if "fresh run" in s], said
     assert any(s.startswith("resumed from") and "at iteration 1" in s for s in said), said
+    assert not [s for s in said if "differ" in s], said   # the same settings: nothing to say
+
+
+def test_resume_keeps_the_saved_run_and_says_what_it_ignores(tmp_path):
+    """An exact resume continues the run as saved. Settings given differently on the resuming
+    call are named (they are not applied); another method cannot resume the run at all."""
+    import baselines
+    import ftsr_bench.train as tr
+    m = baselines.get("ftsr")
+    task_cfg, ppo_cfg = tr.configs_for(m, "wheeled_biped", "mujoco", "flat", 8, 1, 0)
+    tr.train(m, task_cfg, ppo_cfg, 1, tmp_path, progress=False, log=lambda *a: None)
+    other_task, other_ppo = tr.configs_for(m, "wheeled_biped", "mujoco", "flat", 16, 1, 3)
+    said = []
+    learner = tr.train(m, other_task, other_ppo, 2, tmp_path, resume=True, progress=False, log=said.append)
+    assert learner.iteration == 2 and learner.num_envs == 8    # the saved run's 8 envs, not 16
+    note = [s for s in said if "differ" in s]
+    assert len(note) == 1 and "num_envs given 16, saved 8" in note[0] and "seed given 3, saved 0" in note[0], said
+    nf = baselines.get("no_force")
+    nf_task, nf_ppo = tr.configs_for(nf, "wheeled_biped", "mujoco", "flat", 8, 1, 0)
+    with pytest.raises(ValueError, match=r"is a 'ftsr' run; method 'no_force' cannot resume it; valid: --method ftsr"):
+        tr.train(nf, nf_task, nf_ppo, 3, tmp_path, resume=True, progress=False, log=lambda *a: None)
 
 
 def test_periodic_eval_is_the_protocol_on_the_current_policy(tmp_path):
