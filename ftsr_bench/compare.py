@@ -189,6 +189,17 @@ def compare(args) -> int:
                       "robot": getattr(args, "robot", "wheeled_biped"), "dir": str(out / "cells" / name),
                       "eval_backends": list(dict.fromkeys([backend] + list(BACKENDS)))})
     todo = [c for c in cells if not (Path(c["dir"]) / "result.json").exists()]
+    for c in cells:   # a finished cell is reused only at this call's budget, not silently at another
+        if c in todo:
+            continue
+        done = json.loads((Path(c["dir"]) / "result.json").read_text())
+        ran = {"iterations": done.get("iterations"), "num_envs": done.get("num_envs"),
+               "episodes": next(iter(done["eval"].values()))["episodes"]}
+        asked = {k: c[k] for k in ran}
+        if ran != asked:
+            diff = ", ".join(f"{k} {ran[k]} (asked {asked[k]})" for k in ran if ran[k] != asked[k])
+            raise ValueError(f"cell {Path(c['dir']).name} in {out} ran with {diff}; valid: the same "
+                             "--iterations / --num-envs / --episodes, or another --out")
     print(f"compare: {len(cells)} cells, {len(cells) - len(todo)} already done, {len(todo)} to run")
     results = [json.loads((Path(c["dir"]) / "result.json").read_text()) for c in cells if c not in todo]
     if executor == "ray":

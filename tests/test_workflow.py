@@ -181,6 +181,10 @@ def test_compare_writes_results_and_resumes(tmp_path):
     assert redo.exists()   # the cell ran again (a third run would find "2 already done, 0 to run")
     assert sorted(r["method"] for r in json.loads((tmp_path / "results.json").read_text())) == \
         sorted(r["method"] for r in rows)
+    # a finished cell is not reused at another budget
+    r = subprocess.run([a if a != "2" else "3" for a in cmd], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 2 and r.stderr.strip().endswith("ran with iterations 2 (asked 3); valid: the same "
+                                                           "--iterations / --num-envs / --episodes, or another --out"), r.stderr
 
 
 def test_compare_on_a_local_ray_instance(tmp_path):
