@@ -67,6 +67,16 @@ def _choice(name, choices):
     return parse
 
 
+def _file_path(flag):
+    """An output file's path, refused up front if a directory stands there (the write would fail
+    only at the end, after the work)."""
+    def parse(s):
+        if Path(s).is_dir():
+            raise argparse.ArgumentTypeError(f"{flag} {s!r} is a directory; valid: a file path")
+        return s
+    return parse
+
+
 class Parser(argparse.ArgumentParser):
     def error(self, message):
         # one line, exit code 2
@@ -276,7 +286,7 @@ def build_parser():
                    default=EVAL_RESTITUTION_COMBINE,
                    help="contact restitution from the DR table's e ~ U(0.3, 1.0): average = e / 2 as the "
                         "paper's IsaacGym (default); robot = e itself (PyBullet: up to perfectly elastic)")
-    e.add_argument("--json", default=None)
+    e.add_argument("--json", type=_file_path("json"), default=None)
 
     r = sub.add_parser("render", help="render a recovery video (WebM)")
     r.add_argument("--checkpoint", default=None)
@@ -290,7 +300,7 @@ def build_parser():
     r.add_argument("--seed", type=_range("seed", 0, 2**31 - 1), default=0)
     r.add_argument("--width", type=_range("width", 64, 1920), default=480)
     r.add_argument("--height", type=_range("height", 64, 1080), default=360)
-    r.add_argument("--out", required=True)
+    r.add_argument("--out", type=_file_path("out"), required=True)
 
     b = sub.add_parser("bench-sim", help="simulator throughput: raw engine vs backend vs task")
     b.add_argument("--backend", **backend)
@@ -298,16 +308,16 @@ def build_parser():
     b.add_argument("--terrain", **terrain)
     b.add_argument("--num-envs", type=_range("num-envs", 1, 65536), default=256)
     b.add_argument("--steps", type=_range("steps", 10, 100000), default=200)
-    b.add_argument("--json", default=None)
+    b.add_argument("--json", type=_file_path("json"), default=None)
 
     c = sub.add_parser("consistency", help="cross-backend consistency checks")
     c.add_argument("--robot", **robot)
-    c.add_argument("--json", default=None)
+    c.add_argument("--json", type=_file_path("json"), default=None)
 
     x = sub.add_parser("export", help="export the student policy")
     x.add_argument("--checkpoint", required=True)
     x.add_argument("--format", type=_choice("format", ("onnx", "torchscript")), default="torchscript")
-    x.add_argument("--out", required=True)
+    x.add_argument("--out", type=_file_path("out"), required=True)
 
     cm = sub.add_parser("compare", help="methods x backends x terrains x seeds")
     cm.add_argument("--methods", default="ftsr,no_force")
@@ -328,7 +338,7 @@ def main(argv=None):
     args = build_parser().parse_args(argv)
     try:
         return _dispatch(args)
-    except (ValueError, FileNotFoundError, RuntimeError) as e:
+    except (ValueError, OSError, RuntimeError) as e:   # OSError: e.g. an output folder not writable
         first = next((line.strip() for line in str(e).splitlines() if line.strip()), type(e).__name__)
         sys.stderr.write(f"ftsr-bench: error: {first}\n")
         return 2

@@ -100,6 +100,11 @@ def cli_in_process(*args):
     (["render", "--terrain", "mixed", "--level", "2", "--out", "{tmp}/x.webm"], "needs a one-type terrain, not 'mixed'"),
     (["eval", "--checkpoint", "/nonexistent/ckpt.pt"], "does not exist"),
     (["eval", "--checkpoint", "checkpoints"], "'checkpoints' is a directory; valid: a checkpoint file"),
+    # an output path where a directory stands: refused before the work, not by the final rename
+    (["eval", "--checkpoint", "checkpoints/ftsr_wheeled_biped.pt", "--json", "{tmp}"],
+     "argument --json: json '{tmp}' is a directory; valid: a file path"),
+    (["render", "--checkpoint", "checkpoints/ftsr_wheeled_biped.pt", "--out", "{tmp}"], "out '{tmp}' is a directory"),
+    (["bench-sim", "--json", "{tmp}"], "json '{tmp}' is a directory"),
     (["export", "--checkpoint", "checkpoints/ftsr_wheeled_biped.pt", "--out", "{tmp}/policy.onnx"],
      "does not fit format 'torchscript'; valid: a path ending in .pt or .ts, or --format onnx for .onnx"),
     (["export", "--checkpoint", "checkpoints/ftsr_wheeled_biped.pt", "--format", "onnx", "--out", "{tmp}/policy.txt"],
