@@ -33,6 +33,7 @@ def test_render_webm_decodes_and_is_not_blank(backend, tmp_path):
     assert all(f.shape == (120, 160, 3) for f in frames)
     assert all(f.std() > 5 for f in frames)
     assert out.read_bytes()[:4] == b"\x1a\x45\xdf\xa3"   # EBML header: a Matroska/WebM file
+    assert b"V_VP9" in out.read_bytes()[:4096]             # the codec browsers play (the README says VP9)
 
 
 def test_render_and_pybullet_eval_print_nothing_on_stderr(tmp_path):
@@ -118,14 +119,16 @@ SHIPPED_VIDEO_SECONDS.update({f"walk_pretrain_standing_{b}.webm": 4 for b in ("m
 
 def test_shipped_videos_are_the_readme_s():
     """Every file in videos/ is listed in the README's videos section and decodes as stated
-    there: 320x240, 25 fps, its length in seconds, and no blank frame."""
+    there: VP9 WebM, 320x240, 25 fps, its length in seconds, and no blank frame."""
     root = Path(__file__).resolve().parents[1]
     assert sorted(p.name for p in (root / "videos").glob("*.webm")) == sorted(SHIPPED_VIDEO_SECONDS)
     section = (root / "README.md").read_text().split("### Videos")[1].split("\n### ")[0]
+    assert section.startswith(" (`videos/`, VP9 WebM, 320x240)"), section[:60]
     for name, secs in SHIPPED_VIDEO_SECONDS.items():
         kind, pose, backend = name.removesuffix(".webm").rsplit("_", 2)
         listed = name if kind == "walk_pretrain" else f"{kind}_{{front,back,left,right}}_{backend}.webm"
         assert f"`{listed}`" in section, listed
+        assert b"V_VP9" in (root / "videos" / name).read_bytes()[:4096], name
         frames, fps = _decode(root / "videos" / name)
         assert fps == pytest.approx(25) and len(frames) == 25 * secs, name
         assert frames[0].shape == (240, 320, 3) and min(f.std() for f in frames) > 5, name
