@@ -5,7 +5,7 @@ from __future__ import annotations
 import csv
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import torch
@@ -286,7 +286,7 @@ def config_changes(given, saved) -> list[str]:
         for k, v in d.items():
             out.update(flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
         return out
-    a, b = flat(checkpoint._plain(given)), flat(checkpoint._plain(saved))
+    a, b = flat(asdict(given)), flat(asdict(saved))
     return [f"{k} given {a.get(k)!r}, saved {b.get(k)!r}" for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
 
 
