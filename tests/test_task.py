@@ -179,6 +179,7 @@ def test_bad_config():
 def test_bad_actions_are_refused_before_they_reach_the_simulator():
     env = ftsr_bench.make_env(num_envs=2, seed=0)
     env.reset(seed=0)
+    t0, state0 = env.task.t.copy(), env.task.backend.state().joint_pos.copy()
     with pytest.raises(ValueError, match=r"actions shape \(3, 8\) is not valid; valid: \(2, 8\)"):
         env.step(np.zeros((3, 8)))
     a = np.zeros((2, 8))
@@ -188,6 +189,8 @@ def test_bad_actions_are_refused_before_they_reach_the_simulator():
     a[1, 4] = np.inf   # an infinite action is as wrong: clipping would hide it
     with pytest.raises(ValueError, match="not finite"):
         env.step(a)
+    # refused before anything moved: no step counted, the simulator untouched
+    assert np.array_equal(env.task.t, t0) and np.array_equal(env.task.backend.state().joint_pos, state0)
     obs, *_ = env.step(np.full((2, 8), 10.0))   # out of range but finite: clipped, as before
     assert np.isfinite(obs).all()
     par = ftsr_bench.make_parallel_env(num_envs=8)
