@@ -291,7 +291,8 @@ def build_parser():
     r = sub.add_parser("render", help="render a recovery video (WebM)")
     r.add_argument("--checkpoint", default=None)
     r.add_argument("--backend", **backend)
-    r.add_argument("--robot", **robot)
+    r.add_argument("--robot", **{**robot, "default": None},
+                   help="the robot of a passive render (default wheeled_biped); with --checkpoint, the checkpoint's")
     r.add_argument("--terrain", **terrain)
     r.add_argument("--pose", type=_choice("pose", POSES), default="back")
     r.add_argument("--level", type=_range("level", 1, 10), default=1,

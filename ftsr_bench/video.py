@@ -62,17 +62,22 @@ def terrain_label(task: FallRecoveryTask, env: int) -> str:
     return f"{ttype} d={d:.2f}"
 
 
-def episode_frames(checkpoint, backend, pose, robot="wheeled_biped", terrain="flat", seconds=5.0, seed=0,
+def episode_frames(checkpoint, backend, pose, robot=None, terrain="flat", seconds=5.0, seed=0,
                    width=480, height=360, label=None, assist_scale=None, level=1):
     """Frames (RGB) of one evaluation episode (no assist) of the checkpoint's student policy,
-    or of the passive robot when checkpoint is None. assist_scale: replay with Eq. 4's force
-    guidance at this fixed s instead (to look at what a policy does while assisted). level: the
-    difficulty row of a one-type terrain the robot starts on (1 = easiest; slope 4 = 20 deg)."""
+    or of the passive robot when checkpoint is None. robot: the passive robot (default
+    wheeled_biped); with a checkpoint, None or the checkpoint's own. assist_scale: replay with
+    Eq. 4's force guidance at this fixed s instead (to look at what a policy does while
+    assisted). level: the difficulty row of a one-type terrain the robot starts on (1 =
+    easiest; slope 4 = 20 deg)."""
     ac, method = None, "passive (zero action)"
     if checkpoint is not None:
         from .evaluate import eval_config, policy_from_checkpoint, with_fixed_assist
         ac, task_cfg, _, d = policy_from_checkpoint(checkpoint)
         method = d["method"]
+        if robot is not None and robot != task_cfg.robot:   # it was overridden without a word
+            raise ValueError(f"checkpoint {str(checkpoint)!r} is a {task_cfg.robot!r} policy, not one of robot "
+                             f"{robot!r}; valid: --robot {task_cfg.robot} or no --robot")
         robot = task_cfg.robot
         cfg = dataclasses.replace(
             eval_config(task_cfg, backend, terrain, 1, seed, pose=pose, standing=task_cfg.standing_reset,
@@ -81,7 +86,7 @@ def episode_frames(checkpoint, backend, pose, robot="wheeled_biped", terrain="fl
         if assist_scale is not None:
             cfg = with_fixed_assist(cfg, assist_scale)
     else:
-        cfg = TaskConfig(robot=robot, backend=backend, terrain=terrain, num_envs=1, seed=seed, assist="none",
+        cfg = TaskConfig(robot=robot or "wheeled_biped", backend=backend, terrain=terrain, num_envs=1, seed=seed, assist="none",
                          pose=pose, episode_s=max(seconds, 1.0) + 1)
     task, env = level_task(cfg, level)
     ground = terrain_label(task, env)

@@ -105,6 +105,8 @@ def cli_in_process(*args):
      "argument --json: json '{tmp}' is a directory; valid: a file path"),
     (["render", "--checkpoint", "checkpoints/ftsr_wheeled_biped.pt", "--out", "{tmp}"], "out '{tmp}' is a directory"),
     (["bench-sim", "--json", "{tmp}"], "json '{tmp}' is a directory"),
+    (["render", "--checkpoint", "checkpoints/ftsr_wheeled_biped.pt", "--robot", "g1_23dof", "--out", "{tmp}/x.webm"],
+     "is a 'wheeled_biped' policy, not one of robot 'g1_23dof'; valid: --robot wheeled_biped or no --robot"),
     (["export", "--checkpoint", "checkpoints/ftsr_wheeled_biped.pt", "--out", "{tmp}/policy.onnx"],
      "does not fit format 'torchscript'; valid: a path ending in .pt or .ts, or --format onnx for .onnx"),
     (["export", "--checkpoint", "checkpoints/ftsr_wheeled_biped.pt", "--format", "onnx", "--out", "{tmp}/policy.txt"],
