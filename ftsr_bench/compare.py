@@ -188,11 +188,14 @@ def compare(args) -> int:
                       "iterations": args.iterations, "num_envs": args.num_envs, "episodes": args.episodes,
                       "robot": getattr(args, "robot", "wheeled_biped"), "dir": str(out / "cells" / name),
                       "eval_backends": list(dict.fromkeys([backend] + list(BACKENDS)))})
-    todo = [c for c in cells if not (Path(c["dir"]) / "result.json").exists()]
-    for c in cells:   # a finished cell is reused only at this call's budget, not silently at another
-        if c in todo:
+    todo, results = [], []
+    for c in cells:
+        result = Path(c["dir"]) / "result.json"
+        if not result.exists():
+            todo.append(c)
             continue
-        done = json.loads((Path(c["dir"]) / "result.json").read_text())
+        done = json.loads(result.read_text())
+        # a finished cell is reused only at this call's budget, not silently at another
         ran = {"iterations": done.get("iterations"), "num_envs": done.get("num_envs"),
                "episodes": next(iter(done["eval"].values()))["episodes"]}
         asked = {k: c[k] for k in ran}
@@ -200,8 +203,8 @@ def compare(args) -> int:
             diff = ", ".join(f"{k} {ran[k]} (asked {asked[k]})" for k in ran if ran[k] != asked[k])
             raise ValueError(f"cell {Path(c['dir']).name} in {out} ran with {diff}; valid: the same "
                              "--iterations / --num-envs / --episodes, or another --out")
-    print(f"compare: {len(cells)} cells, {len(cells) - len(todo)} already done, {len(todo)} to run")
-    results = [json.loads((Path(c["dir"]) / "result.json").read_text()) for c in cells if c not in todo]
+        results.append(done)
+    print(f"compare: {len(cells)} cells, {len(results)} already done, {len(todo)} to run")
     if executor == "ray":
         from .ray_executor import run_cells_on_ray
         results += run_cells_on_ray(todo, args.address)
