@@ -38,6 +38,14 @@ class RobotState:
                                                   # step (numerical blow-up); its state is meaningless
 
 
+def check_finite_rows(name, arr, valid="finite numbers"):
+    """Raise a ValueError naming the first envs (rows of arr) that hold a NaN or an infinity."""
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        rows = np.unique(np.nonzero(bad)[0])[:8].tolist()
+        raise ValueError(f"{name} of env(s) {rows} are not finite; valid: {valid}")
+
+
 def check_reset_args(n, spec, env_ids, base_pos, base_quat, joint_pos, base_lin_vel=None, base_ang_vel=None,
                      joint_vel=None):
     """Validated `reset` arguments: env_ids distinct in [0, n); one row per id of each state array,
@@ -84,10 +92,8 @@ def check_step_args(n, spec, joint_targets, wheel_velocity_targets, wrench, lift
         raise ValueError(f"joint_targets shape {jt.shape}, expected {(n, j)}")
     if wv.shape != (n, w):
         raise ValueError(f"wheel_velocity_targets shape {wv.shape}, expected {(n, w)}")
-    for name, arr in (("joint_targets", jt), ("wheel_velocity_targets", wv)):
-        if not np.isfinite(arr).all():   # a NaN target would be simulated, and the state with it
-            raise ValueError(f"{name} of env(s) {np.unique(np.nonzero(~np.isfinite(arr))[0])[:8].tolist()} "
-                             "are not finite; valid: finite numbers")
+    check_finite_rows("joint_targets", jt)   # a NaN target would be simulated, and the state with it
+    check_finite_rows("wheel_velocity_targets", wv)
     if wrench is not None:
         f, t = (np.asarray(a, dtype=np.float64) for a in wrench)
         if f.shape != (n, 3) or t.shape != (n, 3):

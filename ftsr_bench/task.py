@@ -77,6 +77,7 @@ import numpy as np
 
 import backends
 import robots
+from backends.base import check_finite_rows
 
 from .config import GROUND_FRICTION, GROUND_RESTITUTION, MIRROR_POSES, POSES, TaskConfig
 from .force import AdaptiveScale, ForceCurriculum, assist_costs, assist_wrench, lift_fraction, time_factor
@@ -517,10 +518,8 @@ class FallRecoveryTask:
         a = np.asarray(actions, dtype=np.float64)
         if a.shape != (n, self.J):
             raise ValueError(f"actions shape {a.shape} is not valid; valid: {(n, self.J)} (num_envs, joints)")
-        if not np.isfinite(a).all():   # clipping keeps a NaN: it would reach the simulator as a target
-            bad = np.unique(np.nonzero(~np.isfinite(a))[0])
-            raise ValueError(f"actions of env(s) {bad[:8].tolist()} are not finite; valid: finite numbers "
-                             f"(clipped to +-{c.action_clip})")
+        # clipping keeps a NaN; checked here before the task's state moves (the backend's check comes after)
+        check_finite_rows("actions", a, f"finite numbers (clipped to +-{c.action_clip})")
         a = np.clip(a, -c.action_clip, c.action_clip)
         a[self.t < self.unactuated_steps] = 0.0
         self.last_last_action[:] = self.last_action
