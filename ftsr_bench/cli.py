@@ -29,6 +29,7 @@ def _range(name, lo, hi, typ=int):
         if not lo <= v <= hi:
             raise argparse.ArgumentTypeError(f"{name} {v} out of range; valid: {lo}..{hi}")
         return v
+    parse.bounds = (lo, hi)   # HelpFormatter shows them in --help
     return parse
 
 
@@ -64,6 +65,7 @@ def _choice(name, choices):
         if s not in choices:
             raise argparse.ArgumentTypeError(f"unknown {name} {s!r}; valid choices: {', '.join(choices)}")
         return s
+    parse.choices = tuple(choices)   # Parser.add_argument shows them in --help
     return parse
 
 
@@ -77,7 +79,34 @@ def _file_path(flag):
     return parse
 
 
+class HelpFormatter(argparse.HelpFormatter):
+    """A flag's help ends with its default (unless the help states it or there is none) and, for a
+    number, its valid range."""
+
+    def _get_help_string(self, action):
+        text, d = action.help or "", action.default
+        notes = []
+        if not (not action.option_strings or d is None or d is False or d is argparse.SUPPRESS or d == []
+                or "default" in text.lower()):
+            notes.append("default: " + (",".join(map(str, d)) if isinstance(d, (tuple, list)) else str(d)))
+        bounds = getattr(action.type, "bounds", None)
+        if bounds is not None:
+            notes.append(f"valid {bounds[0]}..{bounds[1]}")
+        return text + (f" ({'; '.join(notes)})".replace("%", "%%") if notes else "")
+
+
 class Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kw):
+        kw.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kw)
+
+    def add_argument(self, *args, **kw):
+        # a _choice type validates with its own one-line error; --help lists its choices
+        choices = getattr(kw.get("type"), "choices", None)
+        if choices and "metavar" not in kw:
+            kw["metavar"] = "{" + ",".join(choices) + "}"
+        return super().add_argument(*args, **kw)
+
     def error(self, message):
         # one line, exit code 2
         sys.stderr.write(f"ftsr-bench: error: {message.splitlines()[0]}\n")
@@ -99,22 +128,25 @@ def build_parser():
     p = Parser(prog="ftsr-bench", description="Fall-recovery benchmark: FTSR and compared methods "
                                                 "on MuJoCo and PyBullet, on a CPU.")
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=Parser)
-    robot = dict(type=_choice("robot", ROBOTS), default="wheeled_biped")
-    backend = dict(type=_choice("backend", BACKENDS), default="mujoco")
-    terrain = dict(type=_terrain, default="flat")
+    robot = dict(type=_choice("robot", ROBOTS), default="wheeled_biped", help="robot model")
+    backend = dict(type=_choice("backend", BACKENDS), default="mujoco", help="simulator")
+    terrain = dict(type=_terrain, default="flat",
+                   help=f"{', '.join(TERRAIN_NAMES)}, or distinct types joined by '+' (e.g. flat+slope)")
 
     d = sub.add_parser("demo", help="the main job: evaluate shipped checkpoints, render, report")
-    d.add_argument("--out", default="runs/demo")
+    d.add_argument("--out", default="runs/demo", help="folder of the report, the evaluations and the video")
     d.add_argument("--quick", action="store_true", help="smaller evaluation (for tests)")
 
     t = sub.add_parser("train", help="train a method")
-    t.add_argument("--method", type=_choice("method", tuple(baselines.METHODS)), default="ftsr")
+    t.add_argument("--method", type=_choice("method", tuple(baselines.METHODS)), default="ftsr",
+                   help="FTSR or a compared method (README, \"Methods\")")
     t.add_argument("--robot", **robot)
     t.add_argument("--backend", **backend)
-    t.add_argument("--terrain", type=_terrain, default="mixed",
-                   help=f"{', '.join(TERRAIN_NAMES)}, or distinct types joined by '+' (e.g. flat+slope)")
-    t.add_argument("--num-envs", type=_range("num-envs", 1, 65536), default=512)
-    t.add_argument("--iterations", type=_range("iterations", 1, 1_000_000), default=800)
+    t.add_argument("--terrain", **{**terrain, "default": "mixed"})
+    t.add_argument("--num-envs", type=_range("num-envs", 1, 65536), default=512,
+                   help="parallel training envs (an iteration collects 24 steps of each)")
+    t.add_argument("--iterations", type=_range("iterations", 1, 1_000_000), default=800,
+                   help="PPO iterations (rollout + update) in all, counting those of a resumed run")
     t.add_argument("--t-tag", type=_range("t-tag", 1, 1_000_000), default=None,
                    help="iteration at which assistance ends (default 3/8 of --iterations)")
     t.add_argument("--f-max-mg", type=_range("f-max-mg", 0.0, 5.0, float), default=1.47,
@@ -198,9 +230,13 @@ def build_parser():
                    help="DR contact friction: average = (mu + 1) / 2 as the paper's IsaacGym; robot = mu")
     t.add_argument("--restitution-combine", type=_choice("restitution-combine", RESTITUTION_COMBINE), default="average",
                    help="DR contact restitution: average = e / 2 as the paper's IsaacGym (ground 0); robot = e")
-    t.add_argument("--seed", type=_range("seed", 0, 2**31 - 1), default=0)
-    t.add_argument("--network", type=_choice("network", tuple(NETWORK_PRESETS)), default="cpu")
-    t.add_argument("--device", type=_choice("device", ("cpu", "cuda")), default="cpu")
+    t.add_argument("--seed", type=_range("seed", 0, 2**31 - 1), default=0,
+                   help="seed of the networks' initialization, the resets and the domain randomization")
+    t.add_argument("--network", type=_choice("network", tuple(NETWORK_PRESETS)), default="cpu",
+                   help="hidden layers: cpu = actor/critics 256,128,64 and encoder 128,64; paper = Table I's "
+                        "512,256,128 and 256,128")
+    t.add_argument("--device", type=_choice("device", ("cpu", "cuda")), default="cpu",
+                   help="torch device of the learner (cuda needs a CUDA build of torch and a GPU)")
     t.add_argument("--update-precision", type=_choice("update-precision", UPDATE_PRECISIONS),
                    default="float32", help="matmul precision of the PPO update (bfloat16: faster on AVX512-BF16 CPUs)")
     t.add_argument("--compile-update", action="store_true",
@@ -246,22 +282,32 @@ def build_parser():
                    default="equal",
                    help="with --self-imitation-per-pose: 'equal' shares per pose (default) or 'size' "
                         "(uniform over all kept samples: only the per-pose capacity differs from one replay)")
-    t.add_argument("--out", default=None)
-    t.add_argument("--resume", action="store_true")
-    t.add_argument("--init-from", default=None)
+    t.add_argument("--out", default=None,
+                   help="run folder: checkpoints, config.json, progress.csv, eval.csv, TensorBoard "
+                        "(default runs/METHOD_ROBOT_BACKEND_sSEED)")
+    t.add_argument("--resume", action="store_true",
+                   help="continue the run in OUT from its checkpoint_last.pt exactly (weights, optimizers, "
+                        "schedules, the envs' state; the run's saved configuration is kept)")
+    t.add_argument("--init-from", default=None, metavar="CHECKPOINT",
+                   help="start from this checkpoint's weights (a warm start; tensors that do not fit keep their "
+                        "fresh initialization), with fresh optimizers and schedules")
     t.add_argument("--reset-std", type=_std_values, default=None,
                    help="with --init-from: start the policy std at this value instead of the source's; "
                         "one value for every joint, or one per joint in the action order, comma-separated "
                         "(e.g. 0.9,0.3,0.3,0.3,0.9,0.3,0.3,0.3: the wheeled biped's hips, whose action "
                         "scale is a third of the femur's, explored as far in radians)")
-    t.add_argument("--checkpoint-every", type=_range("checkpoint-every", 1, 100000), default=25)
-    t.add_argument("--keep-every", type=_range("keep-every", 1, 100000), default=50)
-    t.add_argument("--no-progress", action="store_true")
+    t.add_argument("--checkpoint-every", type=_range("checkpoint-every", 1, 100000), default=25,
+                   help="write OUT/checkpoint_last.pt every N iterations (and at the end)")
+    t.add_argument("--keep-every", type=_range("keep-every", 1, 100000), default=50,
+                   help="also keep OUT/checkpoint_NNNNN.pt every N iterations (where a checkpoint is written)")
+    t.add_argument("--no-progress", action="store_true", help="no progress bar (for logs)")
     t.add_argument("--eval-every", type=_range("eval-every", 0, 100000), default=0,
                    help="run the evaluation protocol (no assist, all four poses, --eval-terrain) on the current policy "
                         "every N iterations into OUT/eval.csv, with the training minutes so far (0 = off)")
-    t.add_argument("--eval-episodes", type=_range("eval-episodes", 1, 100000), default=100)
-    t.add_argument("--eval-seed", type=_range("eval-seed", 0, 2**31 - 1), default=1234)
+    t.add_argument("--eval-episodes", type=_range("eval-episodes", 1, 100000), default=100,
+                   help="episodes of each --eval-every evaluation")
+    t.add_argument("--eval-seed", type=_range("eval-seed", 0, 2**31 - 1), default=1234,
+                   help="seed of the --eval-every evaluations (the same episodes each time)")
     t.add_argument("--eval-terrain", type=_terrain, default="flat",
                    help="terrain of the --eval-every evaluations (default flat, the headline figure)")
     t.add_argument("--eval-backends", type=_backends, default=None, metavar="B[,B]",
@@ -269,15 +315,19 @@ def build_parser():
                         "backend; mujoco,pybullet adds the sim-to-sim figure over training)")
 
     e = sub.add_parser("eval", help="evaluate a checkpoint (no assist, all four poses)")
-    e.add_argument("--checkpoint", required=True)
+    e.add_argument("--checkpoint", required=True, help="a checkpoint file of `ftsr-bench train`")
     e.add_argument("--backend", **backend)
     e.add_argument("--terrain", **terrain)
-    e.add_argument("--episodes", type=_range("episodes", 1, 100000), default=200)
-    e.add_argument("--seed", type=_range("seed", 0, 2**31 - 1), default=12345)
-    e.add_argument("--pose", type=_choice("pose", POSES), default=None)
+    e.add_argument("--episodes", type=_range("episodes", 1, 100000), default=200,
+                   help="episodes in all, the four poses in equal numbers")
+    e.add_argument("--seed", type=_range("seed", 0, 2**31 - 1), default=12345,
+                   help="seed of the episodes: start states, terrain tiles, domain randomization")
+    e.add_argument("--pose", type=_choice("pose", POSES), default=None,
+                   help="only this fallen pose (default: all four)")
     e.add_argument("--command", type=_range("command", -2.0, 2.0, float), default=None,
                    help="moving variant: forward speed command (m/s) after standing")
-    e.add_argument("--num-envs", type=_range("num-envs", 1, 4096), default=200)
+    e.add_argument("--num-envs", type=_range("num-envs", 1, 4096), default=200,
+                   help="episodes simulated at once")
     e.add_argument("--standing", action="store_true", help="start standing (balance test of a warm start)")
     e.add_argument("--friction-combine", type=_choice("friction-combine", FRICTION_COMBINE), default=EVAL_FRICTION_COMBINE,
                    help="contact friction from the DR table's mu ~ U(0.1, 1.7): average = (mu + 1) / 2 as the "
@@ -286,52 +336,70 @@ def build_parser():
                    default=EVAL_RESTITUTION_COMBINE,
                    help="contact restitution from the DR table's e ~ U(0.3, 1.0): average = e / 2 as the "
                         "paper's IsaacGym (default); robot = e itself (PyBullet: up to perfectly elastic)")
-    e.add_argument("--json", type=_file_path("json"), default=None)
+    e.add_argument("--json", type=_file_path("json"), default=None, metavar="PATH",
+                   help="also write the result (printed as JSON) to this file")
 
     r = sub.add_parser("render", help="render a recovery video (WebM)")
-    r.add_argument("--checkpoint", default=None)
+    r.add_argument("--checkpoint", default=None,
+                   help="the policy to play, unassisted (default: the passive robot, zero action)")
     r.add_argument("--backend", **backend)
-    r.add_argument("--robot", **{**robot, "default": None},
-                   help="the robot of a passive render (default wheeled_biped); with --checkpoint, the checkpoint's")
+    r.add_argument("--robot", **{**robot, "default": None,
+                                 "help": "the robot of a passive render (default wheeled_biped); with --checkpoint, "
+                                         "the checkpoint's"})
     r.add_argument("--terrain", **terrain)
-    r.add_argument("--pose", type=_choice("pose", POSES), default="back")
+    r.add_argument("--pose", type=_choice("pose", POSES), default="back", help="fallen pose at the start")
     r.add_argument("--level", type=_range("level", 1, 10), default=1,
                    help="difficulty row of a one-type terrain to start on (1 = easiest, 4 = hardest; slope 4 = 20 deg)")
-    r.add_argument("--seconds", type=_range("seconds", 0.5, 60.0, float), default=5.0)
-    r.add_argument("--seed", type=_range("seed", 0, 2**31 - 1), default=0)
-    r.add_argument("--width", type=_range("width", 64, 1920), default=480)
-    r.add_argument("--height", type=_range("height", 64, 1080), default=360)
-    r.add_argument("--out", type=_file_path("out"), required=True)
+    r.add_argument("--seconds", type=_range("seconds", 0.5, 60.0, float), default=5.0,
+                   help="simulated seconds of the video (25 frames per second)")
+    r.add_argument("--seed", type=_range("seed", 0, 2**31 - 1), default=0,
+                   help="seed of the episode's domain randomization and noise")
+    r.add_argument("--width", type=_range("width", 64, 1920), default=480, help="frame width, pixels")
+    r.add_argument("--height", type=_range("height", 64, 1080), default=360, help="frame height, pixels")
+    r.add_argument("--out", type=_file_path("out"), required=True, help="the video file, ending in .webm (VP9)")
 
     b = sub.add_parser("bench-sim", help="simulator throughput: raw engine vs backend vs task")
     b.add_argument("--backend", **backend)
     b.add_argument("--robot", **robot)
     b.add_argument("--terrain", **terrain)
-    b.add_argument("--num-envs", type=_range("num-envs", 1, 65536), default=256)
-    b.add_argument("--steps", type=_range("steps", 10, 100000), default=200)
-    b.add_argument("--json", type=_file_path("json"), default=None)
+    b.add_argument("--num-envs", type=_range("num-envs", 1, 65536), default=256, help="parallel envs")
+    b.add_argument("--steps", type=_range("steps", 10, 100000), default=200,
+                   help="timed policy steps (20 ms each) per level")
+    b.add_argument("--json", type=_file_path("json"), default=None, metavar="PATH",
+                   help="also write the figures to this file")
 
     c = sub.add_parser("consistency", help="cross-backend consistency checks")
     c.add_argument("--robot", **robot)
-    c.add_argument("--json", type=_file_path("json"), default=None)
+    c.add_argument("--json", type=_file_path("json"), default=None, metavar="PATH",
+                   help="also write every check's gap and tolerance to this file")
 
     x = sub.add_parser("export", help="export the student policy")
-    x.add_argument("--checkpoint", required=True)
-    x.add_argument("--format", type=_choice("format", ("onnx", "torchscript")), default="torchscript")
-    x.add_argument("--out", type=_file_path("out"), required=True)
+    x.add_argument("--checkpoint", required=True, help="a checkpoint file of `ftsr-bench train`")
+    x.add_argument("--format", type=_choice("format", ("onnx", "torchscript")), default="torchscript",
+                   help="onnx (a path ending in .onnx) or torchscript (.pt or .ts)")
+    x.add_argument("--out", type=_file_path("out"), required=True, help="the exported file")
 
     cm = sub.add_parser("compare", help="methods x backends x terrains x seeds")
-    cm.add_argument("--methods", default="ftsr,no_force")
-    cm.add_argument("--backends", default="mujoco")
-    cm.add_argument("--terrains", default="flat")
-    cm.add_argument("--seeds", type=_range("seeds", 1, 100), default=1)
-    cm.add_argument("--iterations", type=_range("iterations", 1, 1_000_000), default=100)
-    cm.add_argument("--num-envs", type=_range("num-envs", 1, 65536), default=256)
-    cm.add_argument("--episodes", type=_range("episodes", 1, 100000), default=64)
+    cm.add_argument("--methods", default="ftsr,no_force", metavar="M[,M...]",
+                   help=f"distinct methods, comma-separated, of {', '.join(baselines.METHODS)}")
+    cm.add_argument("--backends", default="mujoco", metavar="B[,B]",
+                   help=f"distinct training backends, comma-separated, of {', '.join(BACKENDS)} (each cell is "
+                        "evaluated on every backend)")
+    cm.add_argument("--terrains", default="flat", metavar="T[,T...]",
+                   help=f"distinct terrains, comma-separated, of {', '.join(TERRAIN_NAMES)}")
+    cm.add_argument("--seeds", type=_range("seeds", 1, 100), default=1, help="seeds 0..N-1 of every cell")
+    cm.add_argument("--iterations", type=_range("iterations", 1, 1_000_000), default=100,
+                   help="training iterations of every cell")
+    cm.add_argument("--num-envs", type=_range("num-envs", 1, 65536), default=256,
+                   help="training envs of every cell")
+    cm.add_argument("--episodes", type=_range("episodes", 1, 100000), default=64,
+                   help="evaluation episodes of every cell on every backend")
     cm.add_argument("--robot", **robot)
-    cm.add_argument("--executor", type=_choice("executor", ("local", "ray")), default="local")
+    cm.add_argument("--executor", type=_choice("executor", ("local", "ray")), default="local",
+                   help="local: one worker process per core; ray: the cells as Ray tasks (pip install ray)")
     cm.add_argument("--address", default=None, help="Ray cluster address (with --executor ray)")
-    cm.add_argument("--out", required=True)
+    cm.add_argument("--out", required=True,
+                   help="the comparison's folder (cells/ and the table); a rerun reuses its finished cells")
     return p
 
 

@@ -1,3 +1,4 @@
+import argparse
 import contextlib
 import io
 import json
@@ -244,3 +245,27 @@ def test_train_flags_map_onto_train_options():
     assert task.reward_weights == (("wheel_force", 4.0, 2.5, None), ("no_fly", None, None, -0.2))
     assert flat.reward_weights == ()
     assert task.reward_poses == (("height_floor", ("front", "left")),) and flat.reward_poses == ()
+
+
+def test_every_flag_has_help_with_its_choices_default_and_range():
+    """`--help` of every command says what each flag is; a flag of named choices lists them, and a
+    flag with a default or a numeric range states it (from the parser itself, so it cannot drift)."""
+    from ftsr_bench.cli import build_parser
+    parser = build_parser()
+    commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices
+    assert set(commands) == {"demo", "train", "eval", "render", "bench-sim", "consistency", "export", "compare"}
+    for name, sub in commands.items():
+        for action in sub._actions:
+            if action.option_strings and action.dest != "help":
+                assert action.help and action.help.strip(), f"{name} {action.option_strings[-1]} has no help"
+    helps = {name: " ".join(sub.format_help().split()) for name, sub in commands.items()}
+    assert "--backend {mujoco,pybullet} simulator (default: mujoco)" in helps["eval"]
+    assert "--pose {front,back,left,right}" in helps["eval"]
+    assert "(default: 200; valid 1..100000)" in helps["eval"]              # --episodes
+    assert "(default: 512; valid 1..65536)" in helps["train"]              # --num-envs
+    assert "(default: 0.3,0.5)" in helps["train"]                          # --adapt-band, a tuple
+    assert "{onnx,torchscript}" in helps["export"] and "(default: torchscript)" in helps["export"]
+    # a help that states its default itself is not given a second one
+    assert "(default 5000) (default" not in helps["train"] and "(default: 5000" not in helps["train"]
+    # store_true flags have no default to state
+    assert "--standing start standing (balance test of a warm start) --" in helps["eval"]
