@@ -43,6 +43,9 @@ def _time(fn, steps, repeats=3):
 
 
 def bench_sim(backend: str, robot: str, num_envs: int, steps: int = 200, terrain: str = "flat") -> dict:
+    # the task's configuration first: a pair it refuses is refused before the engine timings
+    task_cfg = TaskConfig(robot=robot, backend=backend, terrain=terrain, num_envs=num_envs,
+                          randomize=True, student_fraction=0.25)
     spec = robots.get(robot)
     be = backends.make(backend, spec, terrain, num_envs)
     n = num_envs
@@ -81,8 +84,7 @@ def bench_sim(backend: str, robot: str, num_envs: int, steps: int = 200, terrain
         res["raw_fused_steps_per_s"] = fused
     res["workers"] = getattr(be, "num_workers", getattr(be, "nthread", None))
     be.close()
-    task = FallRecoveryTask(TaskConfig(robot=robot, backend=backend, terrain=terrain, num_envs=n,
-                                       randomize=True, student_fraction=0.25))
+    task = FallRecoveryTask(task_cfg)
     zeros = np.zeros((n, task.action_dim))
     for _ in range(40):
         task.step(zeros)

@@ -117,7 +117,7 @@ def build_parser():
     from backends import BACKENDS
     from robots import ROBOTS
 
-    from .config import ASSIST_OBSERVERS, EPISODE_SUCCESS_RULES, FRICTION_COMBINE, POSES, RESTITUTION_COMBINE
+    from .config import ASSIST_OBSERVERS, EPISODE_SUCCESS_RULES, FRICTION_COMBINE, POSES, RESTITUTION_COMBINE, TaskConfig
     from .evaluate import EVAL_FRICTION_COMBINE, EVAL_RESTITUTION_COMBINE
     from .force import ADAPT_STATISTICS, ASSIST_FORMS, FORCE_SCHEDULES, WITHDRAW_MODES
     from .learn.config import IMITATION_POSE_DRAWS, NETWORK_PRESETS, SYMMETRIES, UPDATE_PRECISIONS
@@ -348,8 +348,10 @@ def build_parser():
                                          "the checkpoint's"})
     r.add_argument("--terrain", **terrain)
     r.add_argument("--pose", type=_choice("pose", POSES), default="back", help="fallen pose at the start")
-    r.add_argument("--level", type=_range("level", 1, 10), default=1,
-                   help="difficulty row of a one-type terrain to start on (1 = easiest, 4 = hardest; slope 4 = 20 deg)")
+    levels = TaskConfig.__dataclass_fields__["terrain_levels"].default   # the rows every terrain has
+    r.add_argument("--level", type=_range("level", 1, levels), default=1,
+                   help=f"difficulty row of a one-type terrain to start on (1 = easiest, {levels} = hardest; "
+                        f"slope {levels} = 20 deg)")
     r.add_argument("--seconds", type=_range("seconds", 0.5, 60.0, float), default=5.0,
                    help="simulated seconds of the video (25 frames per second)")
     r.add_argument("--seed", type=_range("seed", 0, 2**31 - 1), default=0,

@@ -172,9 +172,15 @@ def _parse_list(text, valid, what):
 def compare(args) -> int:
     import baselines
     from backends import BACKENDS
+    from robots import TASK_BACKENDS
     from .terrain import TERRAIN_NAMES
     methods = _parse_list(args.methods, tuple(baselines.METHODS), "method")
+    robot = getattr(args, "robot", "wheeled_biped")
     backends_ = _parse_list(args.backends, BACKENDS, "backend")
+    task_backends = TASK_BACKENDS.get(robot, BACKENDS)   # an unknown robot is named by the cells' config
+    wrong = next((b for b in backends_ if b not in task_backends), None)
+    if wrong is not None:
+        raise ValueError(f"backend {wrong!r} is not valid for robot {robot!r}; valid choices: {', '.join(task_backends)}")
     terrains = _parse_list(args.terrains, TERRAIN_NAMES, "terrain")
     executor = getattr(args, "executor", "local")
     if getattr(args, "address", None) is not None and executor != "ray":
@@ -186,8 +192,8 @@ def compare(args) -> int:
         name = f"{method}__{backend}__{terrain}__s{seed}"
         cells.append({"method": method, "backend": backend, "terrain": terrain, "seed": seed,
                       "iterations": args.iterations, "num_envs": args.num_envs, "episodes": args.episodes,
-                      "robot": getattr(args, "robot", "wheeled_biped"), "dir": str(out / "cells" / name),
-                      "eval_backends": list(dict.fromkeys([backend] + list(BACKENDS)))})
+                      "robot": robot, "dir": str(out / "cells" / name),
+                      "eval_backends": list(dict.fromkeys([backend] + list(task_backends)))})
     todo, results = [], []
     for c in cells:
         result = Path(c["dir"]) / "result.json"

@@ -1,10 +1,11 @@
 """Typed, validated task configuration."""
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass, field, fields
 
 from backends import BACKENDS
-from robots import ROBOTS
+from robots import ROBOTS, TASK_BACKENDS
 
 from .force import ForceCurriculumConfig, ForceGuidanceConfig
 from .rewards import TERMS
@@ -160,10 +161,26 @@ class TaskConfig:
     def __post_init__(self):
         def bad(name, value, valid):
             raise ValueError(f"{name} {value!r} is not valid; valid choices: {valid}")
+        # counts and seeds must be whole numbers: 2.5 envs failed deep in the reset (an IndexError)
+        # and seed -1 in numpy ("expected non-negative integer", no name)
+        for name, valid in (("num_envs", "1..65536"), ("seed", ">= 0"), ("history", "1..50"),
+                            ("terrain_levels", ">= 1"), ("initial_stage", "0, 1, 2"),
+                            ("rise_start_capacity", "1..10000000")):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, numbers.Integral):
+                bad(name, v, f"an integer {valid}")
+        if self.seed < 0:
+            bad("seed", self.seed, "an integer >= 0")
+        if self.terrain_levels < 1:
+            bad("terrain_levels", self.terrain_levels, "an integer >= 1")
         if self.robot not in ROBOTS:
             bad("robot", self.robot, ", ".join(ROBOTS))
         if self.backend not in BACKENDS:
             bad("backend", self.backend, ", ".join(BACKENDS))
+        if self.backend not in TASK_BACKENDS[self.robot]:
+            raise ValueError(f"backend {self.backend!r} is not valid for robot {self.robot!r}; valid choices: "
+                             f"{', '.join(TASK_BACKENDS[self.robot])} (PyBullet has no joint armature, and G1's "
+                             "light links are unstable there under HoST's gains; README, \"G1\")")
         try:
             terrain_types(self.terrain)
         except ValueError:

@@ -27,6 +27,9 @@ class FallRecoveryVectorEnv(VectorEnv):
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": ["rgb_array"]}
 
     def __init__(self, cfg: TaskConfig, render_mode=None):
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode {render_mode!r} is not valid; valid choices: None, "
+                             + ", ".join(self.metadata["render_modes"]))
         self.cfg = cfg
         self.task = FallRecoveryTask(cfg)
         self.num_envs = cfg.num_envs
@@ -77,16 +80,18 @@ class FallRecoveryVectorEnv(VectorEnv):
         return self.task.mirror_maps()
 
     def render(self):
+        """Env 0's camera view: an RGB array (480, 640, 3), uint8 (with render_mode None too)."""
         return self.task.backend.render(0)
 
     def close(self, **kw):
         self.task.backend.close()
 
 
-def make_env(robot="wheeled_biped", backend="mujoco", terrain="flat", num_envs=64, seed=0, **kw):
-    """Gymnasium VectorEnv of the fall-recovery task; extra keywords go to `TaskConfig`."""
+def make_env(robot="wheeled_biped", backend="mujoco", terrain="flat", num_envs=64, seed=0, render_mode=None, **kw):
+    """Gymnasium VectorEnv of the fall-recovery task; render_mode: None or "rgb_array"; extra
+    keywords go to `TaskConfig`."""
     return FallRecoveryVectorEnv(TaskConfig(robot=robot, backend=backend, terrain=terrain,
-                                            num_envs=num_envs, seed=seed, **kw))
+                                            num_envs=num_envs, seed=seed, **kw), render_mode=render_mode)
 
 
 def make_parallel_env(robot="wheeled_biped", backend="mujoco", terrain="flat", num_envs=8, seed=0, **kw):

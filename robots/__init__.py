@@ -12,6 +12,12 @@ import math
 from .spec import RobotSpec
 
 ROBOTS = ("wheeled_biped", "g1_23dof")
+# the simulators each robot's task runs on. Not G1 in PyBullet: HoST's PD gains at 200 Hz are
+# unstable on its light wrist and ankle links without joint armature, which PyBullet does not
+# model (held in the air its joints reach PyBullet's 100 rad/s clamp within 0.5 s, MuJoCo's stay
+# still; with zero actions in the task its bodies flew up to 6 m within 3 s; `ftsr-bench consistency
+# --robot g1_23dof` fails its PD-in-air checks); `backends.make` still builds it for those checks
+TASK_BACKENDS = {"wheeled_biped": ("mujoco", "pybullet"), "g1_23dof": ("mujoco",)}
 _cache: dict[str, RobotSpec] = {}
 
 
@@ -46,4 +52,4 @@ def droop_free(spec: RobotSpec) -> dict:
     return {"velocity_limit": (math.inf,) * len(spec.velocity_limit)}
 
 
-__all__ = ["RobotSpec", "get", "overridden", "droop_free", "ROBOTS"]
+__all__ = ["RobotSpec", "get", "overridden", "droop_free", "ROBOTS", "TASK_BACKENDS"]

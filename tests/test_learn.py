@@ -421,6 +421,9 @@ def test_every_method_builds():
 def test_config_validation():
     with pytest.raises(ValueError, match="network"):
         PPOConfig(network="huge")
+    for name, value in (("num_steps", 24.5), ("epochs", True), ("minibatches", 4.0)):
+        with pytest.raises(ValueError, match=rf"PPOConfig.{name} = {value!r} is not valid; valid: an integer"):
+            PPOConfig(**{name: value})
     assert standardize(torch.tensor([1.0, 3.0])).tolist() == pytest.approx([-0.7071, 0.7071], abs=1e-3)
 
 

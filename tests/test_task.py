@@ -7,6 +7,7 @@ import torch
 
 import ftsr_bench
 from ftsr_bench.config import POSES, TaskConfig
+from ftsr_bench.rotations import quat_from_euler
 from ftsr_bench.evaluate import eval_config
 from ftsr_bench.force import ForceGuidanceConfig
 from ftsr_bench.task import FallRecoveryTask
@@ -174,6 +175,54 @@ def test_bad_config():
         dataclasses.replace(TaskConfig(), num_envs=0)
     with pytest.raises(ValueError, match="initial_stage 3 is not valid; valid choices: 0, 1, 2"):
         TaskConfig(initial_stage=3)
+    # counts and seeds are whole numbers (2.5 envs was an IndexError in the reset; seed -1 numpy's
+    # nameless "expected non-negative integer")
+    with pytest.raises(ValueError, match=r"num_envs 2.5 is not valid; valid choices: an integer 1..65536"):
+        TaskConfig(num_envs=2.5)
+    with pytest.raises(ValueError, match="seed -1 is not valid; valid choices: an integer >= 0"):
+        TaskConfig(seed=-1)
+    with pytest.raises(ValueError, match="history True is not valid"):
+        TaskConfig(history=True)
+    assert TaskConfig(num_envs=np.int64(4), seed=np.int32(3)).num_envs == 4   # numpy integers are integers
+    with pytest.raises(ValueError, match="backend 'pybullet' is not valid for robot 'g1_23dof'; valid choices: mujoco"):
+        TaskConfig(robot="g1_23dof", backend="pybullet")
+
+
+def test_g1_is_refused_in_pybullet_because_its_joints_shake_there():
+    """Why the task refuses G1 in PyBullet: held in the default pose by HoST's PD gains in the
+    air (0.5 s of free fall from 2 m), MuJoCo's G1 joints stay still; PyBullet's (no joint
+    armature) shake. Measured on the backends directly, as the consistency checks do."""
+    import backends
+    import robots
+    g1 = robots.get("g1_23dof")
+    peak = {}
+    for name in ("mujoco", "pybullet"):
+        be = backends.make(name, g1, "flat", 1, **({"num_workers": 1} if name == "pybullet" else {}))
+        try:
+            be.reset([0], np.array([[0, 0, 2.0]]), np.array([[1.0, 0, 0, 0]]), np.array([g1.default_joint_pos]))
+            q, w = np.array([g1.default_joint_pos]), np.zeros((1, 0))
+            peak[name] = 0.0
+            for _ in range(25):
+                be.step(q, w)
+                peak[name] = max(peak[name], float(np.abs(be.state().joint_vel).max()))
+        finally:
+            be.close()
+    assert peak["mujoco"] < 1.0, peak     # rad/s
+    assert peak["pybullet"] > 5.0, peak
+
+
+def test_make_env_render_mode():
+    """The vector env's declared render mode is accepted (make_env used to pass it on to
+    TaskConfig, a TypeError) and anything else is refused by name."""
+    env = ftsr_bench.make_env(num_envs=2, render_mode="rgb_array")
+    try:
+        assert env.render_mode == "rgb_array"
+        frame = env.render()
+        assert frame.shape == (480, 640, 3) and frame.dtype == np.uint8 and frame.std() > 1
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="render_mode 'human' is not valid; valid choices: None, rgb_array"):
+        ftsr_bench.make_env(num_envs=2, render_mode="human")
 
 
 def test_bad_actions_are_refused_before_they_reach_the_simulator():

@@ -1,6 +1,7 @@
 """Learner configuration: one frozen, validated dataclass; presets per method live in baselines/."""
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass
 
 NETWORK_PRESETS = {
@@ -114,6 +115,11 @@ class PPOConfig:
         def check(cond, name, value, valid):
             if not cond:
                 raise ValueError(f"PPOConfig.{name} = {value!r} is not valid; valid: {valid}")
+        for name in ("num_steps", "epochs", "minibatches", "critic_warmup", "latent_dim", "student_epochs",
+                     "imitation_capacity", "imitation_batch", "imitation_min_samples", "imitation_tail",
+                     "torch_threads"):
+            v = getattr(self, name)   # a float count failed deep in the rollout buffer or a range()
+            check(isinstance(v, numbers.Integral) and not isinstance(v, bool), name, v, "an integer")
         check(self.network in NETWORK_PRESETS, "network", self.network, ", ".join(NETWORK_PRESETS))
         check(1 <= self.num_steps <= 10000, "num_steps", self.num_steps, "1..10000")
         check(0 < self.gamma < 1, "gamma", self.gamma, "(0, 1)")
