@@ -528,8 +528,13 @@ def _dispatch(args):
             write_json(args.json, res)
         return 0 if all(r["passed"] for r in res["checks"]) else 1
     if args.cmd == "export":
-        from .export import export
-        print(f"wrote {export(args.checkpoint, args.format, args.out)}")
+        from .export import export, read_contract
+        path = export(args.checkpoint, args.format, args.out)
+        c = read_contract(path)
+        shape = lambda v: "(N, " + str(v["shape"][1]) + ")"   # noqa: E731
+        print(f"wrote {path}: obs {shape(c['inputs']['obs'])} + history {shape(c['inputs']['history'])} -> action "
+              f"{shape(c['output']['action'])} at {c['policy_hz']} Hz; the inputs' layout, the joint order and law "
+              f"are in the file (ftsr_bench.export.read_contract)")
         return 0
     if args.cmd == "compare":
         from .compare import compare

@@ -111,6 +111,27 @@ def observation_dims(spec, cfg) -> dict:
             "history": policy * cfg.history}
 
 
+def policy_obs_layout(spec) -> list[dict]:
+    """o_t's slots as data (the docstring's table): each group's name, first slot, slot count,
+    scale (the observation is the quantity times the scale), unit and, for joint groups, the
+    joint of each slot. `export.py` writes it into exported policies; `tests/test_workflow.py`
+    checks it against `FallRecoveryTask._observe`."""
+    legs = [spec.joint_names[i] for i in spec.leg_idx]
+    joints = list(spec.joint_names)
+    rows = [("base_ang_vel", 3, [0.25] * 3, "rad/s, body frame", None),
+            ("projected_gravity", 3, [1.0] * 3, "unit vector, body frame", None),
+            ("command", 3, [2.0, 2.0, 0.25], "vx m/s, vy m/s, yaw rate rad/s (0 in the evaluation protocol)", None),
+            ("leg_joint_pos_minus_default", len(legs), [1.0] * len(legs), "rad", legs),
+            ("joint_vel", len(joints), [0.05] * len(joints), "rad/s", joints),
+            ("previous_action", len(joints), [1.0] * len(joints), "the last action, clipped (0 in the "
+                                                                     "first 0.6 s)", joints)]
+    out, start = [], 0
+    for name, n, scale, unit, names in rows:
+        out.append({"name": name, "start": start, "size": n, "scale": scale, "unit": unit, "joints": names})
+        start += n
+    return out
+
+
 def _combine_with_ground(robot_value, ground_value, combine):
     """The contact coefficient for a DR sample of the robot's: "average" = PhysX's default
     combine mode in the paper's IsaacGym, (robot + ground) / 2; "robot" = the sample as is."""

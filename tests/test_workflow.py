@@ -1,4 +1,5 @@
 """Videos, export, compare: the workflow a user runs."""
+import dataclasses
 import json
 import shutil
 import subprocess
@@ -8,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ftsr_bench.task import FallRecoveryTask
 from ftsr_bench.video import render_episode
 
 
@@ -160,10 +162,72 @@ def test_export_matches_pytorch(tiny_checkpoint, tmp_path, fmt):
     if fmt == "torchscript":
         got = torch.jit.load(str(path))(obs, hist).detach().numpy()
     else:
-        ort = pytest.importorskip("onnxruntime")
+        import onnxruntime as ort   # a test dependency (pyproject's [test])
         sess = ort.InferenceSession(str(path))
         got = sess.run(None, {"obs": obs.numpy(), "history": hist.numpy()})[0]
     assert np.allclose(got, want, atol=1e-5)
+
+
+@pytest.mark.parametrize("fmt", ["torchscript", "onnx"])
+def test_export_carries_its_contract_and_the_contract_drives_the_robot_as_the_task_does(tiny_checkpoint, tmp_path, fmt):
+    """The exported file says how to build its inputs and use its output. Checked against the
+    task itself: its observation, rebuilt slot by slot from the simulator state with the
+    contract's layout and scales, equals the task's; and the contract's joint law applied to the
+    exported action gives the joint targets the task sends the backend."""
+    import torch
+    import robots
+    from ftsr_bench.evaluate import policy_from_checkpoint
+    from ftsr_bench.export import export, read_contract
+    path = export(tiny_checkpoint, fmt, tmp_path / f"policy.{'pt' if fmt == 'torchscript' else 'onnx'}")
+    c = read_contract(path)
+    spec = robots.get("wheeled_biped")
+    assert c["robot"] == "wheeled_biped" and c["joints"] == list(spec.joint_names) and c["output"]["action"]["shape"] == ["batch", 8]
+    assert (c["policy_hz"], c["physics_hz"], c["pd_substeps"]) == (50, 200, 4)
+    assert c["inputs"]["obs"]["shape"] == ["batch", 31] and c["inputs"]["history"]["shape"] == ["batch", 155]
+    assert c["wheel_joints"] == list(spec.wheel_joints) and c["action_clip"] == 4.0
+    assert c["source"]["method"] == "ftsr" and c["source"]["checkpoint"] == Path(tiny_checkpoint).name
+    if fmt == "torchscript":   # a file without the contract is named, not a KeyError
+        bare = tmp_path / "bare.pt"
+        torch.jit.load(str(path)).save(str(bare))
+        with pytest.raises(ValueError, match="holds no ftsr_bench contract"):
+            read_contract(bare)
+
+    ac, cfg, _, _ = policy_from_checkpoint(tiny_checkpoint)
+    task = FallRecoveryTask(dataclasses.replace(cfg, num_envs=2, randomize=False, unactuated_s=0.0))
+    sent = {}
+    step = task.backend.step
+    def recording_step(q, w, *a, **k):
+        sent["q"], sent["w"] = q.copy(), w.copy()
+        return step(q, w, *a, **k)
+    task.backend.step = recording_step
+    try:
+        obs = task.obs
+        for _ in range(3):   # a few steps so that velocities and the previous action are not zero
+            with torch.no_grad():
+                action = ac.act_student(torch.as_tensor(obs["policy"], dtype=torch.float32),
+                                        torch.as_tensor(obs["history"], dtype=torch.float32)).numpy()
+            obs, *_ = task.step(action)
+        s = task.state
+        raw = {"base_ang_vel": s.base_ang_vel, "projected_gravity": task.proj_g, "command": task.commands,
+               "joint_vel": s.joint_vel, "previous_action": np.clip(action, -4, 4)}
+        idx = {n: i for i, n in enumerate(spec.joint_names)}
+        raw["leg_joint_pos_minus_default"] = np.stack(
+            [s.joint_pos[:, idx[j]] - spec.default_joint_pos[idx[j]]
+             for j in c["inputs"]["obs"]["layout"][3]["joints"]], 1)
+        rebuilt = np.zeros_like(obs["policy"])
+        for g in c["inputs"]["obs"]["layout"]:
+            rebuilt[:, g["start"]:g["start"] + g["size"]] = raw[g["name"]] * np.array(g["scale"])
+        assert np.allclose(rebuilt, obs["policy"], atol=1e-6)
+        assert np.allclose(obs["history"][:, -31:], obs["policy"])   # the newest frame is obs itself
+        # the joint law: legs q* = default + scale * clip(a), wheels v* = scale * clip(a)
+        a = np.clip(action, -c["action_clip"], c["action_clip"])
+        legs = [idx[j] for j in c["joints"] if j not in c["wheel_joints"]]
+        wheels = [idx[j] for j in c["wheel_joints"]]
+        q_star = np.array(c["default_joint_pos"]) + np.array(c["action_scale"]) * a
+        assert np.allclose(sent["q"][:, legs], q_star[:, legs])
+        assert np.allclose(sent["w"], (np.array(c["action_scale"]) * a)[:, wheels])
+    finally:
+        task.backend.close()
 
 
 def test_compare_writes_results_and_resumes(tmp_path):
