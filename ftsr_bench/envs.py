@@ -94,8 +94,11 @@ def make_env(robot="wheeled_biped", backend="mujoco", terrain="flat", num_envs=6
                                             num_envs=num_envs, seed=seed, **kw), render_mode=render_mode)
 
 
-def make_parallel_env(robot="wheeled_biped", backend="mujoco", terrain="flat", num_envs=8, seed=0, **kw):
+def make_parallel_env(robot="wheeled_biped", backend="mujoco", terrain="flat", num_envs=8, seed=0, render_mode=None,
+                      **kw):
+    """PettingZoo ParallelEnv of the task (agents teacher_<i>, student_<j>); render_mode: None or
+    "rgb_array"; extra keywords go to `TaskConfig`."""
     from .parallel import FallRecoveryParallelEnv
     return FallRecoveryParallelEnv(TaskConfig(robot=robot, backend=backend, terrain=terrain,
-                                              num_envs=num_envs, seed=seed, **kw))
+                                              num_envs=num_envs, seed=seed, **kw), render_mode=render_mode)
 

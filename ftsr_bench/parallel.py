@@ -18,8 +18,12 @@ from .task import FallRecoveryTask
 class FallRecoveryParallelEnv(ParallelEnv):
     metadata = {"name": "ftsr_fall_recovery_v0", "render_modes": ["rgb_array"]}
 
-    def __init__(self, cfg: TaskConfig):
+    def __init__(self, cfg: TaskConfig, render_mode=None):
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode {render_mode!r} is not valid; valid choices: None, "
+                             + ", ".join(self.metadata["render_modes"]))
         self.cfg = cfg
+        self.render_mode = render_mode
         self.task = FallRecoveryTask(cfg)
         st = self.task.is_student
         self._index = {}
@@ -96,6 +100,7 @@ class FallRecoveryParallelEnv(ParallelEnv):
         return out_obs, out_rew, out_term, out_trunc, out_info
 
     def render(self):
+        """Env 0's camera view: an RGB array (480, 640, 3), uint8 (with render_mode None too)."""
         return self.task.backend.render(0)
 
     def close(self):

@@ -223,6 +223,13 @@ def test_make_env_render_mode():
         env.close()
     with pytest.raises(ValueError, match="render_mode 'human' is not valid; valid choices: None, rgb_array"):
         ftsr_bench.make_env(num_envs=2, render_mode="human")
+    par = ftsr_bench.make_parallel_env(num_envs=8, render_mode="rgb_array")
+    try:
+        assert par.render_mode == "rgb_array" and par.render().shape == (480, 640, 3)
+    finally:
+        par.close()
+    with pytest.raises(ValueError, match="render_mode 'human' is not valid"):
+        ftsr_bench.make_parallel_env(num_envs=8, render_mode="human")
 
 
 def test_bad_actions_are_refused_before_they_reach_the_simulator():
