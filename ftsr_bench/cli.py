@@ -327,7 +327,8 @@ def build_parser():
     e.add_argument("--command", type=_range("command", -2.0, 2.0, float), default=None,
                    help="moving variant: forward speed command (m/s) after standing")
     e.add_argument("--num-envs", type=_range("num-envs", 1, 4096), default=200,
-                   help="episodes simulated at once")
+                   help="episodes simulated at once; batch k is seeded SEED + 1000 k, so the episodes drawn "
+                        "depend on it as on --seed")
     e.add_argument("--standing", action="store_true", help="start standing (balance test of a warm start)")
     e.add_argument("--friction-combine", type=_choice("friction-combine", FRICTION_COMBINE), default=EVAL_FRICTION_COMBINE,
                    help="contact friction from the DR table's mu ~ U(0.1, 1.7): average = (mu + 1) / 2 as the "
