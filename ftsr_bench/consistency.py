@@ -236,4 +236,7 @@ def format_report(res: dict) -> str:
     for c in res["checks"]:
         lines.append(f"{c['name'][:62]:62s}{c['gap']:10.4f}{c['tolerance']:9.3f}  {'ok' if c['passed'] else 'FAIL'}")
     lines.append("all passed" if res["passed"] else "SOME CHECKS FAILED")
+    if "pybullet" not in robots.TASK_BACKENDS.get(res["robot"], ("pybullet",)):
+        lines.append(f"{res['robot']} is MuJoCo-only (robots.TASK_BACKENDS): PyBullet has no joint armature, "
+                     "and explicit PD at 200 Hz shakes its light links there; the task refuses it in PyBullet")
     return "\n".join(lines)

@@ -26,7 +26,10 @@ def test_report_states_gaps_and_reasons(report):
     for c in report["checks"]:
         assert c["why"] and c["tolerance"] >= 0 and np.isfinite(c["gap"])
     text = format_report(report)
-    assert "all passed" in text
+    assert "all passed" in text and "MuJoCo-only" not in text
+    # a MuJoCo-only robot's report says why its PyBullet checks are not a bug to chase
+    g1_text = format_report({"robot": "g1_23dof", "checks": report["checks"][:1], "passed": False})
+    assert "g1_23dof is MuJoCo-only (robots.TASK_BACKENDS): PyBullet has no joint armature" in g1_text
 
 
 def test_pybullet_backend_protocol(biped):
