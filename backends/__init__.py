@@ -5,6 +5,8 @@
 """
 from __future__ import annotations
 
+import numbers
+
 from .base import PHYSICS_DT, RANDOMIZABLE, RobotState
 
 BACKENDS = ("mujoco", "pybullet")
@@ -13,8 +15,9 @@ BACKENDS = ("mujoco", "pybullet")
 def make(name: str, robot_spec, terrain="flat", num_envs: int = 1, seed: int = 0, **kw):
     if name not in BACKENDS:
         raise ValueError(f"unknown backend {name!r}; valid choices: {', '.join(BACKENDS)}")
-    if not isinstance(num_envs, int) or not 1 <= num_envs <= 65536:
-        raise ValueError(f"num_envs {num_envs!r} out of range; valid: 1..65536")
+    if isinstance(num_envs, bool) or not isinstance(num_envs, numbers.Integral) or not 1 <= num_envs <= 65536:
+        raise ValueError(f"num_envs {num_envs!r} is not valid; valid: an integer 1..65536")
+    num_envs = int(num_envs)   # numpy integers too
     if isinstance(robot_spec, str):
         import robots
         robot_spec = robots.get(robot_spec)

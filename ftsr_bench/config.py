@@ -169,6 +169,7 @@ class TaskConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, numbers.Integral):
                 bad(name, v, f"an integer {valid}")
+            object.__setattr__(self, name, int(v))   # a numpy integer as a Python one (JSON, the backends)
         if self.seed < 0:
             bad("seed", self.seed, "an integer >= 0")
         if self.terrain_levels < 1:

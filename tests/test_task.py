@@ -183,7 +183,8 @@ def test_bad_config():
         TaskConfig(seed=-1)
     with pytest.raises(ValueError, match="history True is not valid"):
         TaskConfig(history=True)
-    assert TaskConfig(num_envs=np.int64(4), seed=np.int32(3)).num_envs == 4   # numpy integers are integers
+    numpy_ints = TaskConfig(num_envs=np.int64(4), seed=np.int32(3))   # numpy integers are integers,
+    assert type(numpy_ints.num_envs) is int and type(numpy_ints.seed) is int   # kept as Python ones (JSON)
     with pytest.raises(ValueError, match="backend 'pybullet' is not valid for robot 'g1_23dof'; valid choices: mujoco"):
         TaskConfig(robot="g1_23dof", backend="pybullet")
 

@@ -120,6 +120,7 @@ class PPOConfig:
                      "torch_threads"):
             v = getattr(self, name)   # a float count failed deep in the rollout buffer or a range()
             check(isinstance(v, numbers.Integral) and not isinstance(v, bool), name, v, "an integer")
+            object.__setattr__(self, name, int(v))   # a numpy integer as a Python one (JSON)
         check(self.network in NETWORK_PRESETS, "network", self.network, ", ".join(NETWORK_PRESETS))
         check(1 <= self.num_steps <= 10000, "num_steps", self.num_steps, "1..10000")
         check(0 < self.gamma < 1, "gamma", self.gamma, "(0, 1)")
