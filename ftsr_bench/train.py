@@ -308,6 +308,11 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
     if eval_backends is not None and not valid_eval_backends(eval_backends):
         raise ValueError(f"eval_backends {eval_backends!r}; valid: distinct names among "
                          f"{', '.join(backends.BACKENDS)}")
+    if eval_every and eval_backends:   # refused now, not at the first evaluation after the work
+        wrong = [b for b in eval_backends if b not in robots.TASK_BACKENDS[task_cfg.robot]]
+        if wrong:
+            raise ValueError(f"eval_backends {','.join(eval_backends)}: backend {wrong[0]!r} is not valid for robot "
+                             f"{task_cfg.robot!r}; valid choices: {', '.join(robots.TASK_BACKENDS[task_cfg.robot])}")
     out = Path(out)
     last = out / "checkpoint_last.pt"
     resuming = resume and last.exists()   # resume-or-start: with no checkpoint yet, a fresh run

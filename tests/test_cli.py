@@ -121,6 +121,8 @@ def cli_in_process(*args):
      "backend 'pybullet' is not valid for robot 'g1_23dof'; valid choices: mujoco"),
     (["train", "--robot", "g1_23dof", "--backend", "pybullet", "--iterations", "1", "--out", "{tmp}/g1"],
      "backend 'pybullet' is not valid for robot 'g1_23dof'; valid choices: mujoco"),
+    (["train", "--robot", "g1_23dof", "--eval-every", "1", "--eval-backends", "mujoco,pybullet", "--iterations", "1",
+      "--out", "{tmp}/g1"], "backend 'pybullet' is not valid for robot 'g1_23dof'; valid choices: mujoco"),
     (["compare", "--address", "10.0.0.1:6379", "--out", "{tmp}"],
      "address '10.0.0.1:6379' is for a Ray cluster; valid: --address with --executor ray"),
     (["eval", "--checkpoint", "{tmp}"], "is a directory; valid: a checkpoint file, e.g. '{tmp}/checkpoint_last.pt'"),
