@@ -60,7 +60,10 @@ def read_contract(path) -> dict:
     """The contract stored in an exported file (either format)."""
     path = Path(path)
     if path.suffix == ".onnx":
-        import onnx
+        try:
+            import onnx
+        except ImportError:
+            raise RuntimeError("reading an ONNX file needs the onnx package: pip install 'ftsr-bench[onnx]'") from None
         props = {p.key: p.value for p in onnx.load(str(path), load_external_data=False).metadata_props}
         text = props.get(CONTRACT_KEY, "")
     else:
@@ -83,6 +86,11 @@ def export(checkpoint, fmt: str, out) -> Path:
         hint = f", or --format {other[0]} for {out.suffix}" if other else ""
         raise ValueError(f"export path {str(out)!r} does not fit format {fmt!r}; valid: a path ending in "
                          f"{' or '.join(SUFFIXES[fmt])}{hint}")
+    if fmt == "onnx":   # before any work; torch's own message is an ImportError traceback
+        try:
+            import onnx  # noqa: F401
+        except ImportError:
+            raise RuntimeError("ONNX export needs the onnx package: pip install 'ftsr-bench[onnx]'") from None
     ac, task_cfg, _, d = policy_from_checkpoint(checkpoint)
     model = StudentPolicy(ac).eval()
     n_obs = ac.norm["policy"].mean.shape[0] if ac.normalize else ac.actor[0].in_features - ac.latent

@@ -168,6 +168,16 @@ def test_export_matches_pytorch(tiny_checkpoint, tmp_path, fmt):
     assert np.allclose(got, want, atol=1e-5)
 
 
+def test_onnx_export_without_onnx_names_the_extra(tiny_checkpoint, tmp_path, monkeypatch):
+    """Without the onnx package (it is the [onnx] extra) the export says what to install, before
+    any work, and writes nothing (torch's own error was an ImportError traceback)."""
+    from ftsr_bench.export import export
+    monkeypatch.setitem(sys.modules, "onnx", None)   # `import onnx` raises ImportError
+    with pytest.raises(RuntimeError, match=r"ONNX export needs the onnx package: pip install 'ftsr-bench\[onnx\]'"):
+        export(tiny_checkpoint, "onnx", tmp_path / "policy.onnx")
+    assert list(tmp_path.iterdir()) == []
+
+
 @pytest.mark.parametrize("fmt", ["torchscript", "onnx"])
 def test_export_carries_its_contract_and_the_contract_drives_the_robot_as_the_task_does(tiny_checkpoint, tmp_path, fmt):
     """The exported file says how to build its inputs and use its output. Checked against the
