@@ -233,8 +233,9 @@ def build_parser():
     t.add_argument("--seed", type=_range("seed", 0, 2**31 - 1), default=0,
                    help="seed of the networks' initialization, the resets and the domain randomization")
     t.add_argument("--network", type=_choice("network", tuple(NETWORK_PRESETS)), default="cpu",
-                   help="hidden layers: cpu = actor/critics 256,128,64 and encoder 128,64; paper = Table I's "
-                        "512,256,128 and 256,128")
+                   help="hidden layers (actor and critics; encoders): " + "; ".join(
+                       f"{k} = {','.join(map(str, a))}; {','.join(map(str, e))}" for k, (a, e) in NETWORK_PRESETS.items())
+                   + " (paper: Table I's)")
     t.add_argument("--device", type=_choice("device", ("cpu", "cuda")), default="cpu",
                    help="torch device of the learner (cuda needs a CUDA build of torch and a GPU)")
     t.add_argument("--update-precision", type=_choice("update-precision", UPDATE_PRECISIONS),
