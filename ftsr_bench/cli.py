@@ -488,7 +488,8 @@ def train_from_args(args, adjust_task=None):
     return train(method, task_cfg, ppo_cfg, args.iterations, Path(out), args.seed, args.resume, args.init_from,
                  args.checkpoint_every, args.keep_every, progress=not args.no_progress, reset_std=args.reset_std,
                  eval_every=args.eval_every, eval_episodes=args.eval_episodes, eval_seed=args.eval_seed,
-                 eval_terrain=args.eval_terrain, eval_backends=args.eval_backends)
+                 eval_terrain=args.eval_terrain, eval_backends=args.eval_backends,
+                 cli_args={k: v for k, v in vars(args).items() if k != "cmd"})
 
 
 def _dispatch(args):

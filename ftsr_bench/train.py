@@ -3,6 +3,9 @@ periodic atomic checkpoints, exact resume, warm start."""
 from __future__ import annotations
 
 import csv
+import datetime
+import hashlib
+import json
 import sys
 import time
 from dataclasses import asdict, dataclass
@@ -294,14 +297,15 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
           init_from: str | None = None, checkpoint_every: int = 50, keep_every: int = 100,
           progress: bool = True, log=print, reset_std: float | tuple[float, ...] | None = None, eval_every: int = 0,
           eval_episodes: int = 100, eval_seed: int = 1234, eval_terrain: str = "flat",
-          eval_backends: tuple[str, ...] | None = None):
+          eval_backends: tuple[str, ...] | None = None, cli_args: dict | None = None):
     """reset_std (with init_from): start the policy's exploration std at this value instead of
     the source's (the std is a trained parameter; a lower one makes training rollouts closer to
     the deterministic policy that is evaluated); one value for every joint or one per joint, in
     the action order. eval_every > 0: the evaluation protocol on the
     current policy every that many iterations (`PeriodicEval`, `eval.csv`; its time is not
     counted as training time), on each of `eval_backends` (default: the training backend), e.g.
-    ("mujoco", "pybullet") for the sim-to-sim figure over training."""
+    ("mujoco", "pybullet") for the sim-to-sim figure over training. cli_args: the parsed flags
+    of `ftsr-bench train`, kept in config.json's run record (`run_record`)."""
     if eval_every < 0 or eval_episodes < 1:
         raise ValueError(f"eval_every {eval_every} / eval_episodes {eval_episodes}; valid: eval_every >= 0 "
                          "(0 = off), eval_episodes >= 1")
@@ -377,8 +381,21 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
             log(f"warning: initial learning rate {ppo_cfg.learning_rate:g} on a warm start: a fresh Adam's first "
                 f"steps moved such a policy by a KL of ~2.5 in the first update (walking start, std 0.3; ~280 "
                 f"for a trained policy at std 0.08); --learning-rate 1e-4 kept it at ~0.02 (README, \"Decisions\")")
-    write_json(out / "config.json", {"method": method.name, "task": checkpoint._plain(task_cfg),
-                                     "ppo": checkpoint._plain(ppo_cfg)})
+    # what the configs do not hold (the warm start, its std, the budget, the evaluation) goes in
+    # the run record, so that the folder alone says how its run was made
+    record = run_record(iterations, seed, None if resuming else init_from, None if resuming else reset_std,
+                        checkpoint_every, keep_every, eval_every, eval_episodes, eval_seed, eval_terrain,
+                        eval_backends, cli_args)
+    config = {"method": method.name, "task": checkpoint._plain(task_cfg), "ppo": checkpoint._plain(ppo_cfg),
+              "run": record, "resumes": []}
+    if resuming:   # the first start's record stays; each resume adds its own
+        try:
+            before = json.loads((out / "config.json").read_text())
+        except (OSError, ValueError):
+            before = {}
+        config["run"] = before.get("run")   # None: a run from before run records existed
+        config["resumes"] = [*before.get("resumes", []), {"from_iteration": learner.iteration, **record}]
+    write_json(out / "config.json", config)
     logger = Logger(out, resume, learner.iteration)
     evaluator = (PeriodicEval(out, method, task_cfg, eval_episodes, eval_seed, eval_terrain,
                               resume, learner.iteration, eval_backends) if eval_every else None)
@@ -416,6 +433,28 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
     return learner
 
 
+def run_record(iterations, seed, init_from, reset_std, checkpoint_every, keep_every, eval_every, eval_episodes,
+               eval_seed, eval_terrain, eval_backends, cli_args=None) -> dict:
+    """config.json's "run" (and each "resumes" entry): the train() arguments that are not in the
+    task and learner configs, the warm start's file SHA-256, the start time (UTC), the package
+    version and, from the CLI, every parsed flag."""
+    from . import __version__
+
+    def plain(v):   # JSON-ready: tuples as lists, paths and other objects as text
+        if isinstance(v, (list, tuple)):
+            return [plain(x) for x in v]
+        return v if v is None or isinstance(v, (bool, int, float, str)) else str(v)
+    return {"iterations": iterations, "seed": seed,
+            "init_from": None if init_from is None else str(init_from),
+            "init_from_sha256": None if init_from is None else hashlib.sha256(Path(init_from).read_bytes()).hexdigest(),
+            "reset_std": plain(reset_std), "checkpoint_every": checkpoint_every, "keep_every": keep_every,
+            "eval_every": eval_every, "eval_episodes": eval_episodes, "eval_seed": eval_seed,
+            "eval_terrain": eval_terrain, "eval_backends": plain(eval_backends),
+            "started_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+            "ftsr_bench_version": __version__,
+            "cli": None if cli_args is None else {k: plain(v) for k, v in cli_args.items()}}
+
+
 def save_checkpoint(learner, method, task_cfg, ppo_cfg, path):
     extra = {}
     if hasattr(learner.task, "full_state"):
@@ -428,4 +467,4 @@ def export_weights(src, dst):
     checkpoint.save(dst, d["method"], task_cfg, ppo_cfg, d["state"], weights_only=True)
 
 
-__all__ = ["train", "configs_for", "build", "save_checkpoint", "export_weights", "PeriodicEval"]
+__all__ = ["train", "run_record", "configs_for", "build", "save_checkpoint", "export_weights", "PeriodicEval"]

@@ -546,3 +546,32 @@ def test_reset_std_sets_each_joints_exploration_from_one_or_per_joint_values(tmp
     with pytest.raises(ValueError, match="has 3 values"):   # a list from the API is checked too
         train(m, task_cfg, ppo_cfg, 1, tmp_path / "bad", reset_std=[0.3, 0.9, 0.3], **kw)
     assert not (tmp_path / "bad").exists()
+
+
+def test_config_json_records_how_the_run_was_made_and_each_resume(tmp_path):
+    """config.json holds, beside the task and learner configs, the run's own settings, which no
+    config holds: the warm start (path and file SHA-256), its reset std, the budget, the
+    evaluation, the checkpoint cadence and every parsed CLI flag. A resume keeps the first start's
+    record and adds one entry of its own (a slope continuation's --reset-std was otherwise
+    recorded nowhere)."""
+    import hashlib
+    import json
+    from ftsr_bench.cli import main
+    warm = "checkpoints/walk_pretrain_wheeled_biped.pt"
+    flags = ["train", "--method", "ftsr", "--num-envs", "8", "--no-progress", "--out", str(tmp_path),
+             "--learning-rate", "1e-4", "--seed", "3"]
+    assert main([*flags, "--iterations", "1", "--init-from", warm, "--reset-std", "0.3,0.9,0.3,0.3,0.9,0.3,0.3,0.3",
+                 "--eval-every", "1", "--eval-episodes", "4"]) == 0
+    config = json.loads((tmp_path / "config.json").read_text())
+    run = config["run"]
+    assert run["init_from"] == warm and run["init_from_sha256"] == hashlib.sha256(open(warm, "rb").read()).hexdigest()
+    assert run["reset_std"] == [0.3, 0.9, 0.3, 0.3, 0.9, 0.3, 0.3, 0.3] and run["iterations"] == 1 and run["seed"] == 3
+    assert (run["eval_every"], run["eval_episodes"], run["eval_terrain"]) == (1, 4, "flat")
+    assert run["cli"]["num_envs"] == 8 and run["cli"]["learning_rate"] == 1e-4 and run["cli"]["init_from"] == warm
+    assert config["resumes"] == [] and config["task"]["seed"] == 3 and config["ppo"]["learning_rate"] == 1e-4
+    assert main([*flags, "--iterations", "2", "--resume"]) == 0
+    after = json.loads((tmp_path / "config.json").read_text())
+    assert after["run"] == run   # the first start's record, unchanged
+    [resume] = after["resumes"]
+    assert resume["from_iteration"] == 1 and resume["iterations"] == 2 and resume["cli"]["resume"] is True
+    assert resume["init_from"] is None and resume["reset_std"] is None and resume["eval_every"] == 0
