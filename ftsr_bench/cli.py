@@ -144,7 +144,7 @@ def build_parser():
     t.add_argument("--backend", **backend)
     t.add_argument("--terrain", **{**terrain, "default": "mixed"})
     t.add_argument("--num-envs", type=_range("num-envs", 1, 65536), default=512,
-                   help="parallel training envs (an iteration collects 24 steps of each)")
+                   help="parallel training envs (an iteration collects --num-steps steps of each)")
     t.add_argument("--iterations", type=_range("iterations", 1, 1_000_000), default=800,
                    help="PPO iterations (rollout + update) in all, counting those of a resumed run")
     t.add_argument("--t-tag", type=_range("t-tag", 1, 1_000_000), default=None,
@@ -254,6 +254,9 @@ def build_parser():
                         "guidance), e.g. 0.005 after a 0.02 target (default: --desired-kl throughout)")
     t.add_argument("--max-std", type=_range("max-std", 0.05, 7.0, float), default=None,
                    help="cap on the policy std (log std projected after every optimizer step; default none)")
+    t.add_argument("--num-steps", type=_range("num-steps", 1, 10000), default=None,
+                   help="rollout steps per env per iteration (default 24, rsl_rl's: 0.48 s of 50 Hz control); "
+                        "an iteration's samples are --num-envs x this")
     t.add_argument("--ppo-epochs", type=_range("ppo-epochs", 1, 50), default=None,
                    help="PPO passes over each rollout, each in 4 minibatches (default 5, rsl_rl's; 3 measured no "
                         "faster per minute in training, docs/sixty_minute_attempts.md)")

@@ -76,6 +76,7 @@ class TrainOptions:
     desired_kl: float | None = None       # the adaptive-KL rule's target (PPOConfig.desired_kl)
     desired_kl_unassisted: float | None = None   # its target while the help is off (PPOConfig.desired_kl_unassisted)
     max_std: float | None = None          # cap on the policy std (PPOConfig.max_std)
+    num_steps: int | None = None          # rollout steps per env per iteration (PPOConfig.num_steps)
     ppo_epochs: int | None = None         # PPO passes over each rollout (PPOConfig.epochs)
     student_epochs: int | None = None     # E_s regression passes after each update (PPOConfig.student_epochs)
     critic_warmup: int = 0                # first iterations that fit the critics only (PPOConfig.critic_warmup)
@@ -130,7 +131,7 @@ def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
     # the options that override the preset only where given (None: the preset's value)
     overrides = {"entropy_coef": o.entropy_coef, "learning_rate": o.learning_rate, "desired_kl": o.desired_kl,
                  "desired_kl_unassisted": o.desired_kl_unassisted, "max_std": o.max_std, "epochs": o.ppo_epochs,
-                 "student_epochs": o.student_epochs}
+                 "student_epochs": o.student_epochs, "num_steps": o.num_steps}
     ppo_kw.update({k: v for k, v in overrides.items() if v is not None})
     ppo_kw.update(symmetry=o.symmetry, symmetry_coef=o.symmetry_coef, critic_warmup=o.critic_warmup)
     ppo_kw.update(imitation_coef=o.self_imitation, imitation_max_scale=o.self_imitation_max_scale,

@@ -54,6 +54,7 @@ def cli_in_process(*args):
     (["train", "--desired-kl", "0"], "desired-kl 0.0 out of range"),
     (["train", "--eval-every", "-5"], "eval-every -5 out of range"),
     (["train", "--ppo-epochs", "0"], "ppo-epochs 0 out of range; valid: 1..50"),
+    (["train", "--num-steps", "0"], "num-steps 0 out of range; valid: 1..10000"),
     (["train", "--self-imitation", "-1"], "self-imitation -1.0 out of range"),
     (["train", "--assist-per-pose", "--iterations", "1"], "assist_per_pose True is not valid"),
     (["train", "--self-imitation-pose-draw", "pose"], "valid choices: equal, size"),
@@ -221,7 +222,7 @@ def test_train_flags_map_onto_train_options():
                               "--assist-spread", "0.9", "--force-withdraw", "height",
                               "--assist-motor-speed", "3", "--max-std", "0.35",
                               "--ppo-epochs", "3", "--student-epochs", "2", "--critic-warmup", "20",
-                              "--self-imitation", "0.5", "--self-imitation-max-scale", "0.05",
+                              "--num-steps", "12", "--self-imitation", "0.5", "--self-imitation-max-scale", "0.05",
                               "--self-imitation-per-pose", "--self-imitation-pose-draw", "size",
                               "--assist-per-pose", "--force-schedule", "adaptive",
                               "--adapt-statistic", "episode_success", "--adapt-stall", "150",
@@ -233,7 +234,7 @@ def test_train_flags_map_onto_train_options():
     task, ppo = configs_for(baselines.get("ftsr"), "wheeled_biped", "mujoco", "mixed", 8, 10, 0,
                             train_options(args))
     assert (ppo.entropy_coef, ppo.learning_rate, ppo.desired_kl, ppo.max_std) == (0.002, 1e-4, 0.02, 0.35)
-    assert (ppo.epochs, ppo.student_epochs, ppo.critic_warmup) == (3, 2, 20)
+    assert (ppo.epochs, ppo.student_epochs, ppo.critic_warmup, ppo.num_steps) == (3, 2, 20, 12)
     assert (ppo.imitation_coef, ppo.imitation_max_scale, ppo.imitation_per_pose) == (0.5, 0.05, True)
     assert ppo.imitation_pose_draw == "size"
     assert (ppo.symmetry, ppo.symmetry_coef) == ("augment", 0.5)

@@ -575,3 +575,14 @@ def test_config_json_records_how_the_run_was_made_and_each_resume(tmp_path):
     [resume] = after["resumes"]
     assert resume["from_iteration"] == 1 and resume["iterations"] == 2 and resume["cli"]["resume"] is True
     assert resume["init_from"] is None and resume["reset_std"] is None and resume["eval_every"] == 0
+
+
+def test_num_steps_sets_the_rollout_length(tmp_path):
+    """--num-steps: each iteration collects num_envs x num_steps env steps (progress.csv's
+    total_steps), not the default 24 per env."""
+    import csv
+    from ftsr_bench.cli import main
+    assert main(["train", "--method", "no_force", "--num-envs", "4", "--num-steps", "7", "--iterations", "2",
+                 "--no-progress", "--out", str(tmp_path)]) == 0
+    rows = list(csv.DictReader(open(tmp_path / "progress.csv")))
+    assert [int(float(r["total_steps"])) for r in rows] == [28, 56]
