@@ -140,6 +140,9 @@ def test_resume_is_bit_exact(tmp_path, evaluate_between):
         assert torch.equal(v, w1[k]), k
     for k in ("loss/surrogate", "loss/value", "height/mean", "reward/mean_step"):
         assert s1[k] == s2[k], k
+    # the log's running episode sums too (they were not saved: a resumed log read partial episodes)
+    assert a._ep_length.min() > a.cfg.num_steps and np.array_equal(b._ep_length, a._ep_length)
+    assert np.array_equal(b._ep_return, a._ep_return) and b.episode_returns == a.episode_returns
 
 
 def test_tampered_and_foreign_checkpoints_refused(tmp_path):

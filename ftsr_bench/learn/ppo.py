@@ -469,7 +469,11 @@ class PPO:
         return {"policy": self.policy.state_dict(), "optimizer": self.optimizer.state_dict(),
                 "student_optimizer": self.student_optimizer.state_dict() if self.student_optimizer else None,
                 "lr": self.lr, "iteration": self.iteration, "total_steps": self.total_steps,
-                "ppo_config": asdict(self.cfg), "torch_rng": torch.get_rng_state()}
+                "ppo_config": asdict(self.cfg), "torch_rng": torch.get_rng_state(),
+                # the logged episode/return_mean and length_mean: without the running episodes'
+                # sums a resumed run's log read partial episodes (length 12 where the run had 289)
+                "episode_log": {"return": self._ep_return.tolist(), "length": self._ep_length.tolist(),
+                                "returns": self.episode_returns[-100:], "lengths": self.episode_lengths[-100:]}}
 
     @torch.no_grad()
     def _source_latent_mean(self, d):
@@ -510,6 +514,12 @@ class PPO:
             g["lr"] = self.lr
         self.iteration, self.total_steps = int(d["iteration"]), int(d["total_steps"])
         torch.set_rng_state(d["torch_rng"])
+        if "episode_log" in d:   # checkpoints from before it: the log's episode means restart
+            log = d["episode_log"]
+            self._ep_return = np.asarray(log["return"], dtype=np.float64)
+            self._ep_length = np.asarray(log["length"], dtype=np.int64)
+            self.episode_returns = [float(x) for x in log["returns"]]
+            self.episode_lengths = [int(x) for x in log["lengths"]]
 
 
 def _sub_state(state: dict, prefix: str) -> dict:
