@@ -184,6 +184,11 @@ def build_parser():
     t.add_argument("--assist-per-pose", action="store_true",
                    help="one adaptive s per fallen pose, each lowered or raised by --adapt-band on that pose's "
                         "assisted episodes (needs --force-schedule adaptive --adapt-statistic episode_success)")
+    t.add_argument("--assist-split-below", type=_range("assist-split-below", 0.0, 1.0, float), default=None,
+                   metavar="S",
+                   help="one adaptive s for all poses until it first falls to S or below, then one per pose, "
+                        "each starting from it, as --assist-per-pose from then on (needs --force-schedule "
+                        "adaptive --adapt-statistic episode_success, not with --assist-per-pose; default: no split)")
     t.add_argument("--assist-motor-speed", type=_range("assist-motor-speed", 0.0, 100.0, float), default=0.0,
                    metavar="K", help="motor headroom as help: each assisted episode's no-load motor speeds "
                                      "x (1 + K s_ep), so the torque-speed droop returns as the help comes off")

@@ -112,6 +112,16 @@ class TaskConfig:
     # on that pose's assisted episodes), so a pose the policy already rises from unaided loses
     # its help without waiting for the hardest one; needs the adaptive schedule on episode_success
     assist_per_pose: bool = False
+    # training: one s for all poses until it first falls to or below this, then one per pose,
+    # each starting from the one s's state (its value, smoothed statistic and give-back cap) and
+    # run as assist_per_pose from then on. Why: with one s the three poses the policy rises from
+    # first take the help away from the fourth. On the AVX2 machines' seed-12 course the front
+    # pose's smoothed training success was 0.06-0.31 at s 0.13-0.33 (iterations 900-1,200); when
+    # the other three reached 83-91 %, s fell from 0.13 to 0.04 within 25 iterations, and the
+    # front's success went to 0 and stayed there to 2,500. Split at 0.2 (iteration 1,095) the
+    # front kept s 0.2-0.28, rose at ~1,300, and the run met the 60-minute bar (README, "The
+    # 60-minute bar"). None = never split (per pose from the start is assist_per_pose)
+    assist_split_below: float | None = None
     # training: motor headroom as part of the help. Each assisted episode's motors get their
     # no-load speeds times 1 + assist_motor_speed * s_ep (s_ep: the episode's time factor, with
     # the spread), so the torque-speed droop (robots.spec velocity_limit) comes back as s falls;
@@ -210,6 +220,13 @@ class TaskConfig:
                                      or self.force.adapt_statistic != "episode_success"):
             bad("assist_per_pose", self.assist_per_pose,
                 "False, or True with force.schedule 'adaptive' and force.adapt_statistic 'episode_success'")
+        if self.assist_split_below is not None and (
+                self.assist_per_pose or self.force.schedule != "adaptive"
+                or self.force.adapt_statistic != "episode_success"
+                or not 0.0 <= self.assist_split_below <= 1.0):
+            bad("assist_split_below", self.assist_split_below,
+                "None, or 0..1 with force.schedule 'adaptive', force.adapt_statistic 'episode_success' "
+                "and assist_per_pose False (per pose from the start)")
         if not 0.0 <= self.assist_motor_speed <= 100.0:
             bad("assist_motor_speed", self.assist_motor_speed, "0..100")
         if not 0.0 <= self.rise_starts <= 1.0:

@@ -46,6 +46,7 @@ Training-only options (`TaskConfig`; the evaluation protocol switches them all o
 | assist_dropout   | fraction of episodes with no assistance at all                           |
 | assist_spread    | each assisted episode's time factor max(0, s - spread v), v ~ U(0, 1)    |
 | assist_per_pose  | one adaptive s per fallen pose, each by the band on its own episodes     |
+| assist_split_below | one s until it first falls to this, then one per pose (each from it)   |
 | assist_motor_speed | K: each assisted episode's motor no-load speeds x (1 + K s_ep)         |
 | pose_curriculum  | poses sampled with weight 1 - smoothed success + 0.2                     |
 | rise_starts      | fraction of resets from a state recorded part-way up an earlier rise,     |
@@ -699,6 +700,16 @@ class FallRecoveryTask:
             s = np.maximum(0.0, s - self.cfg.assist_spread * self.assist_offset[ids])
         return np.where(self.assist_on[ids], s, 0.0)
 
+    def _split_scale(self):
+        """TaskConfig.assist_split_below: from the one s to one per pose, each a copy of it (its
+        s, smoothed statistic, lowest s and so its give-back cap), run as assist_per_pose on."""
+        state = self.adaptive.state_dict()
+        self.pose_adaptive = []
+        for _ in POSES:
+            a = AdaptiveScale(self.cfg.force)
+            a.load_state_dict(state)
+            self.pose_adaptive.append(a)
+
     def end_rollout(self, iteration: int | None = None) -> dict:
         """Called by the learner after each rollout: stage decision and rollout statistics."""
         c = self.cfg
@@ -733,6 +744,9 @@ class FallRecoveryTask:
                         self.adaptive.update(stats["assisted_frac_above_h2"])
                 elif ep_stats[0] > 0:     # fraction of assisted episodes that succeeded
                     self.adaptive.update(ep_stats[1] / ep_stats[0])
+                if (c.assist_split_below is not None
+                        and self.adaptive.scale <= c.assist_split_below + 1e-9):
+                    self._split_scale()
         if c.force.adapt_stall and schedules:   # the stall step (ForceGuidanceConfig.adapt_stall)
             stats["stall_dropped"] = any(a.dropped for a in schedules)
             stats["stall_drops"] = sum(a.stall_drops for a in schedules)
@@ -752,7 +766,8 @@ class FallRecoveryTask:
         self._ep_stats_off[:] = 0.0
         self._ep_stats_pose[:] = 0.0
         self._ep_stats_rise[:] = 0.0
-        if self.pose_adaptive is not None:
+        if self.pose_adaptive is not None or c.assist_split_below is not None:
+            # with the split, from the start: the CSV's columns then do not change mid-run
             stats.update({f"force_scale/{p}": float(v) for p, v in zip(POSES, self.pose_scales)})
         stats["stage"] = self.stage
         stats.update({f"pose_success/{p}": float(v) for p, v in zip(POSES, self.pose_success)})
@@ -818,6 +833,10 @@ class FallRecoveryTask:
             self.curriculum.load_state_dict(d["curriculum"])
         if self.adaptive is not None and "adaptive" in d:
             self.adaptive.load_state_dict(d["adaptive"])
+        if self.cfg.assist_split_below is not None:   # split already, or not yet
+            self.pose_adaptive = None
+            if "pose_adaptive" in d:
+                self.pose_adaptive = [AdaptiveScale(self.cfg.force) for _ in POSES]
         if self.pose_adaptive is not None and "pose_adaptive" in d:
             for a, sd in zip(self.pose_adaptive, d["pose_adaptive"]):
                 a.load_state_dict(sd)

@@ -59,6 +59,7 @@ class TrainOptions:
     assist_dropout: float = 0.0
     assist_spread: float = 0.0
     assist_per_pose: bool = False         # one adaptive s per fallen pose (TaskConfig.assist_per_pose)
+    assist_split_below: float | None = None   # one s until it falls to this, then per pose (TaskConfig)
     assist_motor_speed: float = 0.0       # K: assisted episodes' no-load motor speeds x (1 + K s_ep)
     assist_observed: str = "teacher"      # who sees the assist wrench (TaskConfig.assist_observed)
     rise_starts: float = 0.0              # fraction of resets from recorded rise states (TaskConfig.rise_starts)
@@ -111,7 +112,7 @@ def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
                    initial_stage=o.initial_stage, stage_heights=o.stage_heights, reward_weights=o.reward_weights,
                    reward_poses=o.reward_poses, pose_curriculum=o.pose_curriculum,
                    assist_dropout=o.assist_dropout, assist_spread=o.assist_spread,
-                   assist_per_pose=o.assist_per_pose,
+                   assist_per_pose=o.assist_per_pose, assist_split_below=o.assist_split_below,
                    assist_motor_speed=o.assist_motor_speed, assist_observed=o.assist_observed,
                    rise_starts=o.rise_starts, rise_start_capacity=o.rise_start_capacity,
                    rise_start_draw=o.rise_start_draw, rise_start_mirror=o.rise_start_mirror,
@@ -396,6 +397,8 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
             before = {}
         config["run"] = before.get("run")   # None: a run from before run records existed
         config["resumes"] = [*before.get("resumes", []), {"from_iteration": learner.iteration, **record}]
+        if "fork" in before:   # scripts/fork_run.py: the run this one branched from, and what changed
+            config["fork"] = before["fork"]
     write_json(out / "config.json", config)
     logger = Logger(out, resume, learner.iteration)
     evaluator = (PeriodicEval(out, method, task_cfg, eval_episodes, eval_seed, eval_terrain,

@@ -57,6 +57,8 @@ def cli_in_process(*args):
     (["train", "--num-steps", "0"], "num-steps 0 out of range; valid: 1..10000"),
     (["train", "--self-imitation", "-1"], "self-imitation -1.0 out of range"),
     (["train", "--assist-per-pose", "--iterations", "1"], "assist_per_pose True is not valid"),
+    (["train", "--assist-split-below", "0.2", "--iterations", "1"], "assist_split_below 0.2 is not valid"),
+    (["train", "--assist-split-below", "2"], "assist-split-below 2.0 out of range; valid: 0.0..1.0"),
     (["train", "--self-imitation-pose-draw", "pose"], "valid choices: equal, size"),
     (["train", "--self-imitation", "1", "--self-imitation-pose-draw", "size", "--iterations", "1"],
      "imitation_pose_draw = 'size' is not valid; valid: 'equal' unless imitation_per_pose"),

@@ -377,6 +377,51 @@ def test_assist_per_pose_gives_each_pose_its_own_adaptive_scale():
         TaskConfig(assist_per_pose=True)                # needs the adaptive schedule on episode success
 
 
+def test_assist_split_below_keeps_one_scale_until_it_falls_there_then_one_per_pose():
+    """assist_split_below: the one s moves by the band on all poses' episodes until it is at or
+    below the level, then each pose gets a copy of it (s, average, lowest s) and its own band;
+    before the split the run is the one-s run, and the split survives a save and load."""
+    force = ForceGuidanceConfig(schedule="adaptive", adapt_statistic="episode_success", adapt_start=0.21,
+                                adapt_giveback=0.1)
+    cfg = TaskConfig(num_envs=8, randomize=False, episode_s=2.0, assist_split_below=0.2, force=force)
+    t, one = FallRecoveryTask(cfg), FallRecoveryTask(dataclasses.replace(cfg, assist_split_below=None))
+    for task in (t, one):
+        task.in_first_episode[:] = False
+    def rollout(task, front, back):   # (episodes, successes) of the front and back poses
+        task._ep_stats_pose[:] = 0
+        task._ep_stats_pose[0], task._ep_stats_pose[1], task._stats[3] = front, back, 1.0
+        return task.end_rollout()
+    # above the level: the one s (pooled 6 of 8 = 0.75 > 0.5, s 0.21 -> 0.205), as without the rule
+    stats = rollout(t, (4, 4), (4, 2))
+    rollout(one, (4, 4), (4, 2))
+    assert t.pose_adaptive is None and t.force_scale == pytest.approx(0.205) == one.force_scale
+    assert stats["force_scale/front"] == pytest.approx(0.205) == stats["force_scale/right"]
+    # the next rollout takes it to 0.2: the split, each pose from the one s's state
+    rollout(t, (4, 4), (4, 2))
+    assert t.pose_adaptive is not None and np.allclose(t.pose_scales, 0.2)
+    assert all(a.ema == pytest.approx(t.adaptive.ema) and a.lowest == pytest.approx(0.2) for a in t.pose_adaptive)
+    # from then on each pose by its own episodes: front all succeed, back all fail. The back's
+    # average starts at the one s's (0.75) and takes two rollouts to fall into the band (s 0.19),
+    # then the help comes back up to its lowest s plus the give-back 0.1; left/right had none
+    for _ in range(60):
+        rollout(t, (4, 4), (4, 0))
+    assert np.allclose(t.pose_scales, (0.0, 0.29, 0.2, 0.2))
+    assert t.adaptive.scale == pytest.approx(0.2)   # the one s is no longer moved
+    # saved and loaded: split stays split; a task saved before its split loads unsplit
+    buf = io.BytesIO()
+    torch.save(t.state_dict(), buf)
+    buf.seek(0)
+    v = FallRecoveryTask(cfg)
+    v.load_state_dict(torch.load(buf, weights_only=True))
+    assert v.pose_adaptive is not None and np.array_equal(v.pose_scales, t.pose_scales)
+    w = FallRecoveryTask(cfg)
+    w.load_state_dict(FallRecoveryTask(cfg).state_dict())
+    assert w.pose_adaptive is None and w.force_scale == pytest.approx(0.21)
+    for bad in (dict(assist_per_pose=True), dict(force=ForceGuidanceConfig()), dict(assist_split_below=1.5)):
+        with pytest.raises(ValueError, match="assist_split_below"):
+            TaskConfig(**{"assist_split_below": 0.2, "force": force, **bad})
+
+
 def test_assist_dropout_switches_whole_episodes_off():
     cfg = TaskConfig(num_envs=64, randomize=False, pose="back", unactuated_s=0.0, assist_dropout=0.5)
     t = FallRecoveryTask(cfg)
