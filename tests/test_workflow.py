@@ -586,3 +586,58 @@ def test_num_steps_sets_the_rollout_length(tmp_path):
                  "--no-progress", "--out", str(tmp_path)]) == 0
     rows = list(csv.DictReader(open(tmp_path / "progress.csv")))
     assert [int(float(r["total_steps"])) for r in rows] == [28, 56]
+
+
+def _fork_script():
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("fork_run", Path(__file__).resolve().parent.parent / "scripts" / "fork_run.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_fork_run_branches_a_run_that_resumes_as_the_unforked_one_until_the_change_acts(tmp_path):
+    """scripts/fork_run.py: a kept checkpoint, copied with a setting changed (here a split level
+    the help never reaches in two iterations) into a new folder with the run's logs, resumes
+    there as the unforked run goes on: the same losses and statistics, to the digit. The fork's
+    config.json says what it branched from; bad changes are refused with the field named."""
+    import csv
+    from ftsr_bench import checkpoint
+    from ftsr_bench.cli import main
+    fork = _fork_script()
+    a, b = tmp_path / "a", tmp_path / "b"
+    flags = ["train", "--method", "ftsr", "--num-envs", "8", "--no-progress", "--force-schedule", "adaptive",
+             "--adapt-statistic", "episode_success", "--seed", "5"]
+    assert main([*flags, "--iterations", "1", "--out", str(a)]) == 0
+    probe = tmp_path / "probe"
+    fork.main([str(a / "checkpoint_last.pt"), str(probe), "assist_split_below=0.05", "ppo.entropy_coef=0.01"])
+    d, task_cfg, ppo_cfg = checkpoint.load(probe / "checkpoint_last.pt")
+    assert task_cfg.assist_split_below == 0.05 and ppo_cfg.entropy_coef == 0.01
+    record = json.loads((probe / "config.json").read_text())["fork"]
+    assert record["from"] == str(a / "checkpoint_last.pt") and record["iteration"] == 1
+    assert record["task"] == {"assist_split_below": 0.05} and record["ppo"] == {"entropy_coef": 0.01}
+    # the entropy change acts at once; for the identity the fork changes only the split level
+    fork.main([str(a / "checkpoint_last.pt"), str(b), "assist_split_below=0.05"])
+    for out in (a, b):
+        assert main([*flags, "--iterations", "2", "--resume", "--out", str(out)]) == 0
+    ra, rb = (list(csv.DictReader(open(out / "progress.csv"))) for out in (a, b))
+    assert [r["iteration"] for r in rb] == ["1", "2"]
+    assert all(rb[0][k] == v for k, v in ra[0].items())   # the source's row 1, copied (new columns blank)
+    same = [k for k in ra[1] if not k.startswith("time/") and k != "steps_per_s"]
+    assert len(same) > 20 and all(rb[1][k] == ra[1][k] for k in same), \
+        [(k, ra[1][k], rb[1][k]) for k in same if rb[1][k] != ra[1][k]]
+    assert float(rb[1]["force_scale/front"]) == float(ra[1]["force/scale"]) > 0.05   # not split
+    assert "fork" in json.loads((b / "config.json").read_text())   # kept by the resume
+    for bad, says in ((["no_such_field=1"], "no field 'no_such_field'"),
+                      (["assist_split_below"], "is not FIELD=VALUE"),
+                      (["assist_split_below=2"], "assist_split_below 2 is not valid"),
+                      (["seed=x"], "is not JSON")):
+        with pytest.raises(fork.ForkError, match=says):
+            fork.main([str(a / "checkpoint_last.pt"), str(tmp_path / "c"), *bad])
+    assert not (tmp_path / "c").exists() and not (tmp_path / "c.fork-tmp").exists()   # nothing written
+    with pytest.raises(fork.ForkError, match="exists; valid: a path that does not exist yet"):
+        fork.main([str(a / "checkpoint_last.pt"), str(b), "assist_split_below=0.05"])
+    # from the shell: one line on stderr, exit code 2
+    r = subprocess.run([sys.executable, "scripts/fork_run.py", str(a / "checkpoint_last.pt"), str(tmp_path / "c"),
+                        "no_such_field=1"], capture_output=True, text=True, cwd=Path(__file__).resolve().parent.parent)
+    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0 and "no field 'no_such_field'" in r.stderr
