@@ -57,6 +57,23 @@ def test_one_command_flat_policy_gets_up_on_flat_ground_in_both_simulators():
         assert all(v >= 50.0 for v in r["per_pose_success"].values()), (backend, r)
 
 
+HOUR = ROOT / "checkpoints" / "ftsr_hour_flat_s12.pt"
+
+
+def test_the_hour_policy_gets_up_on_flat_ground_in_both_simulators():
+    """README: the 60-minute bar's policy (the one command with --assist-split-below 0.2, seed
+    12, iteration 2,100 at 59.3 minutes of training) gets up in 100.0 % of 200 MuJoCo episodes and
+    97.0 % in PyBullet (seed 777). 32 episodes on another seed: a floor of 85 % in each (the
+    binomial sigma at n = 32 and p = 0.98 is ~2.5 points), and every pose at least half the time."""
+    d, task_cfg, ppo_cfg = checkpoint.load(HOUR)
+    assert "optimizer" not in d["state"] and d["state"]["iteration"] == 2100
+    assert task_cfg.assist_split_below == 0.2 and task_cfg.seed == 12 and ppo_cfg.desired_kl_unassisted == 0.005
+    for backend in ("mujoco", "pybullet"):
+        r = _sample(HOUR, backend, "flat")
+        assert r["success_rate"] >= 85.0, (backend, r)
+        assert all(v >= 50.0 for v in r["per_pose_success"].values()), (backend, r)
+
+
 ONE_COMMAND_SLOPE = ROOT / "checkpoints" / "ftsr_one_command_slope_s12.pt"
 
 
