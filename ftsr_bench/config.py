@@ -216,14 +216,13 @@ class TaskConfig:
             bad("assist_dropout", self.assist_dropout, "0..1")
         if not 0.0 <= self.assist_spread <= 1.0:
             bad("assist_spread", self.assist_spread, "0..1")
-        if self.assist_per_pose and (self.force.schedule != "adaptive"
-                                     or self.force.adapt_statistic != "episode_success"):
+        # one s per pose (from the start or after the split) needs each pose's band on its own episodes
+        per_pose_band = self.force.schedule == "adaptive" and self.force.adapt_statistic == "episode_success"
+        if self.assist_per_pose and not per_pose_band:
             bad("assist_per_pose", self.assist_per_pose,
                 "False, or True with force.schedule 'adaptive' and force.adapt_statistic 'episode_success'")
         if self.assist_split_below is not None and (
-                self.assist_per_pose or self.force.schedule != "adaptive"
-                or self.force.adapt_statistic != "episode_success"
-                or not 0.0 <= self.assist_split_below <= 1.0):
+                self.assist_per_pose or not per_pose_band or not 0.0 <= self.assist_split_below <= 1.0):
             bad("assist_split_below", self.assist_split_below,
                 "None, or 0..1 with force.schedule 'adaptive', force.adapt_statistic 'episode_success' "
                 "and assist_per_pose False (per pose from the start)")

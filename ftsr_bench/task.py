@@ -834,9 +834,7 @@ class FallRecoveryTask:
         if self.adaptive is not None and "adaptive" in d:
             self.adaptive.load_state_dict(d["adaptive"])
         if self.cfg.assist_split_below is not None:   # split already, or not yet
-            self.pose_adaptive = None
-            if "pose_adaptive" in d:
-                self.pose_adaptive = [AdaptiveScale(self.cfg.force) for _ in POSES]
+            self.pose_adaptive = [AdaptiveScale(self.cfg.force) for _ in POSES] if "pose_adaptive" in d else None
         if self.pose_adaptive is not None and "pose_adaptive" in d:
             for a, sd in zip(self.pose_adaptive, d["pose_adaptive"]):
                 a.load_state_dict(sd)
