@@ -11,22 +11,35 @@ Conventions converted at this module's boundary only:
   is the base link frame (as MuJoCo's free joint), so poses and velocities are shifted;
 - angular velocity: PyBullet's world frame -> body frame.
 
-One world per worker instead of one client per environment: ~128 clients per worker kept the
-CPU caches cold and every API call paid for it (measured per robot-substep with both cores
-busy: backend 69 vs 60 us over a raw step of ~53 us). Many envs share a tile (training: env i
+Worlds of up to ROBOTS_PER_WORLD robots, several per worker: one client per environment kept
+the CPU caches cold and every API call paid for it (~128 clients per worker: backend 69 vs 60 us
+per robot-substep), while one world per worker slowed about quadratically with its robots
+(PyBullet's step and its contact query both scan the whole world: a raw substep cost 45 / 55 /
+90 / 190 us per robot at 128 / 256 / 512 / 1,024 robots in one world). Many envs share a tile (training: env i
 on tile i mod num_tiles; evaluation: four per tile), so each robot lives in its own slot of the
 world: robot k and its own copy of its tile's heightfield (plus a margin) are shifted by a
 world offset, which the state read-out removes again -- heights match the numpy array
 exactly, and robots never overlap (they would cost the broadphase dearly even with the
 collision filter that keeps them from touching each other). Rendering uses a separate client
 with one visual copy of the robot, so the physics world is never touched.
+
+Workers are their own programs (`python -c "from backends.pybullet import serve; serve()"`),
+not multiprocessing children: a spawned child re-runs the caller's main module, which breaks a
+plain script without a main guard, a script on stdin, and `python -c`. A worker reads its
+orders from a socket, writes its C library's chatter nowhere, keeps its stderr in a temporary
+file that the parent quotes if the worker dies, and ends when its parent does (`lifeline`).
 Not supported by PyBullet's API: changing the base CoM at run time (`base_com_offset` is
 ignored, and reported in `unsupported_randomization`) and joint armature.
 """
 from __future__ import annotations
 
-import multiprocessing as mp
 import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+from multiprocessing.connection import Connection
 
 import numpy as np
 
@@ -39,6 +52,9 @@ SLOT_GAP = 2.0     # m of void between neighbouring robots' ground patches
 # collision filter: robots (group ROBOT) collide with the ground (group GROUND) only
 GROUND_GROUP, ROBOT_GROUP = 1, 2
 GRAVITY = 9.81     # m/s^2, the worlds' gravity (the lift's weights use it too)
+# robots per PyBullet world; a worker steps its worlds one after another. Measured (raw substep
+# per robot, 512 robots on 2 cores): 47 / 32 / 27 / 26 / 24 us at 256 / 128 / 64 / 32 / 16 a world
+ROBOTS_PER_WORLD = 32
 
 
 # -- quaternion helpers (w, x, y, z) -------------------------------------------------------
@@ -188,6 +204,7 @@ class _Robot:
         (the world's plane); offset: (x, y) m from terrain to world coordinates (its slot);
         client: a render client to load a visual copy into (no ground of its own)."""
         pb = self.pb = sim.pb
+        self.sim = sim   # its world (rendering goes through it)
         c = self.c = client or sim.c
         self.ground_patch = ground_patch
         self.offset = np.array([offset[0], offset[1], 0.0])
@@ -320,15 +337,30 @@ class _Robot:
         return out
 
 
-def _worker(conn, spec, patches, offsets, tiles):
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    devnull = os.open(os.devnull, os.O_WRONLY)   # the C library prints on every connect
-    os.dup2(devnull, 1)
+def serve():
+    """A worker process's program (`PybulletBackend` starts it with `python -c`): argv holds the
+    file descriptor of its socket to the parent and the parent's pid. It reads the spec, patches,
+    offsets and spawn points of its robots, answers "ok" (their masses) or its error, then
+    serves orders until "close" or the end of its socket."""
+    from .lifeline import exit_with_parent
+    fd, parent = int(sys.argv[1]), int(sys.argv[2])
+    exit_with_parent(parent)
+    conn = Connection(fd)
     try:
-        sim = _Sim(spec, flat=patches[0][0] is None)
-        robots = [_Robot(sim, spec, patch, off, xy) for patch, off, xy in zip(patches, offsets, tiles)]
+        args = conn.recv()
+    except (EOFError, OSError):
+        return
+    _worker(conn, *args)
+
+
+def _worker(conn, spec, patches, offsets, tiles, per_world):
+    try:
+        flat = patches[0][0] is None
+        worlds = [_Sim(spec, flat) for _ in range(-(-len(patches) // per_world))]
+        robots = [_Robot(worlds[k // per_world], spec, patch, off, xy)
+                  for k, (patch, off, xy) in enumerate(zip(patches, offsets, tiles))]
         act = Actuators(spec, len(robots))
-        conn.send(("ok", [r.total_mass for r in robots]))
+        conn.send(("ok", ([r.total_mass for r in robots], len(worlds))))
     except Exception as e:  # noqa: BLE001 - reported to the parent as one line
         conn.send(("error", f"{type(e).__name__}: {e}"))
         return
@@ -342,8 +374,22 @@ def _worker(conn, spec, patches, offsets, tiles):
     def read_joints():
         return _joint_array([get() for get in get_js])
 
+    world_steps = [w.step for w in worlds]
+    # each world's robots, as a slice of the worker's: a substep sets, steps and reads one world
+    # at a time, so that world's data is still in the CPU cache for all three (with all worlds'
+    # torques set first, then every world stepped, then every joint read, the cost per robot grew
+    # with the worker's robot count)
+    world_rows = [slice(k, min(k + per_world, n)) for k in range(0, n, per_world)]
+
+    def step_worlds():
+        for step in world_steps:
+            step()
+
     while True:
-        cmd, arg = conn.recv()
+        try:
+            cmd, arg = conn.recv()
+        except (EOFError, OSError):   # the parent closed its end or died: nothing left to serve
+            return
         try:
             if cmd == "step":
                 jt, wv, wrench, substeps, lift = arg
@@ -356,17 +402,21 @@ def _worker(conn, spec, patches, offsets, tiles):
                     wf, wt = wrench[0].tolist(), wrench[1].tolist()
                 if joints is None:
                     joints = read_joints()
+                lift_of = dict(lifted)
                 for _ in range(substeps):
                     tau = actuate(act.q_target, act.v_target, joints[..., 0], joints[..., 1], act.kp, act.kd,
                                   act.wheel_mask, act.effort, act.vmax, act.strength)
-                    for i, t in enumerate(tau.tolist()):
-                        set_tau[i](forces=t)
-                        if has[i]:   # a zero wrench needs no calls
-                            robots[i].push(wf[i], wt[i])
-                    for i, f in lifted:
-                        robots[i].lift(f)
-                    sim.step()
-                    joints = read_joints()
+                    taus, reads = tau.tolist(), []
+                    for rows, step in zip(world_rows, world_steps):
+                        for i in range(rows.start, rows.stop):
+                            set_tau[i](forces=taus[i])
+                            if has[i]:   # a zero wrench needs no calls
+                                robots[i].push(wf[i], wt[i])
+                            if lift_of and i in lift_of:
+                                robots[i].lift(lift_of[i])
+                        step()
+                        reads += [get() for get in get_js[rows]]
+                    joints = _joint_array(reads)
                 act.torque[:] = tau
                 conn.send(("ok", None))
             elif cmd == "state":
@@ -388,21 +438,23 @@ def _worker(conn, spec, patches, offsets, tiles):
             elif cmd == "raw":
                 joints = None
                 for _ in range(arg):
-                    sim.step()
+                    step_worlds()
                 conn.send(("ok", None))
             elif cmd == "render":
                 i, wd, ht, cam = arg
-                conn.send(("ok", sim.render(robots[i], wd, ht, cam)))
+                conn.send(("ok", robots[i].sim.render(robots[i], wd, ht, cam)))
             elif cmd == "describe":
                 conn.send(("ok", robots[0].describe()))
             elif cmd == "get_state":
-                conn.send(("ok", (sim.save(), act.torque.copy())))
+                conn.send(("ok", ([w.save() for w in worlds], act.torque.copy())))
             elif cmd == "set_state":
                 joints = None
-                sim.restore(arg)
+                for w, sid in zip(worlds, arg):
+                    w.restore(sid)
                 conn.send(("ok", None))
             elif cmd == "close":
-                sim.close()
+                for w in worlds:
+                    w.close()
                 conn.send(("ok", None))
                 return
         except Exception as e:  # noqa: BLE001
@@ -410,22 +462,91 @@ def _worker(conn, spec, patches, offsets, tiles):
             conn.send(("error", f"{type(e).__name__}: {e}"))
 
 
-def _recv(conn, proc):
-    while not conn.poll(0.5):
-        if not proc.is_alive():
-            raise RuntimeError(f"PyBullet worker exited with code {proc.exitcode}")
-    try:
-        return conn.recv()
-    except EOFError:
-        raise RuntimeError(f"PyBullet worker exited with code {proc.exitcode}") from None
+class WorkerDied(RuntimeError):
+    """A PyBullet worker process ended without being told to; the message says how and quotes
+    the last line it wrote on stderr."""
+
+
+class _Worker:
+    """The parent's handle on one worker process: its socket, process and stderr file."""
+
+    CODE = "from backends.pybullet import serve; serve()"
+
+    def __init__(self, index: int):
+        self.index = index
+        parent_end, child_end = socket.socketpair()
+        self.stderr = tempfile.TemporaryFile()
+        env = dict(os.environ)
+        env.setdefault("OMP_NUM_THREADS", "1")
+        # the worker imports this package from where the parent has it, installed or not
+        root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+        try:
+            self.proc = subprocess.Popen(
+                [sys.executable, "-c", self.CODE, str(child_end.fileno()), str(os.getpid())],
+                pass_fds=(child_end.fileno(),), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                stderr=self.stderr, env=env)
+        finally:
+            child_end.close()   # the child holds its end: a dead worker then reads as EOF, not a hang
+        self.conn = Connection(parent_end.detach())
+
+    def died(self) -> WorkerDied:
+        """The error that says how this worker ended (it must have ended or closed its socket)."""
+        try:
+            rc = self.proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            rc = None
+        if rc is None:
+            how = "closed its connection"
+        elif rc < 0:
+            how = f"was killed by {signal.Signals(-rc).name}"
+        else:
+            how = f"exited with code {rc}"
+        self.stderr.seek(0)
+        lines = [ln.strip() for ln in self.stderr.read().decode(errors="replace").splitlines() if ln.strip()]
+        return WorkerDied(f"PyBullet worker {self.index} {how}" + (f": {lines[-1]}" if lines else ""))
+
+    def send(self, msg):
+        try:
+            self.conn.send(msg)
+        except OSError:   # BrokenPipe, ConnectionReset: the worker is gone
+            raise self.died() from None
+
+    def recv(self):
+        while not self.conn.poll(0.5):
+            if self.proc.poll() is not None and not self.conn.poll(0):
+                raise self.died()
+        try:
+            return self.conn.recv()
+        except (EOFError, OSError):
+            raise self.died() from None
+
+    def close(self):
+        try:
+            if self.proc.poll() is None:
+                self.conn.send(("close", None))
+                self.conn.recv()
+        except (EOFError, OSError):
+            pass
+        self.conn.close()
+        try:
+            self.proc.wait(timeout=2)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+        self.stderr.close()
 
 
 class PybulletBackend:
     name = "pybullet"
 
-    def __init__(self, robot_spec, terrain, num_envs, seed=0, num_workers=None, env_tiles=None):
+    def __init__(self, robot_spec, terrain, num_envs, seed=0, num_workers=None, env_tiles=None,
+                 robots_per_world=ROBOTS_PER_WORLD):
         """env_tiles: the tile each env lives on (default: the terrain's default spawn layout):
-        each robot gets a copy of that tile's heightfield patch in its slot."""
+        each robot gets a copy of that tile's heightfield patch in its slot. robots_per_world:
+        the most robots one PyBullet world of a worker holds."""
+        if isinstance(robots_per_world, bool) or not isinstance(robots_per_world, int) or robots_per_world < 1:
+            raise ValueError(f"robots_per_world {robots_per_world!r}; valid: an integer >= 1")
         if not os.path.isfile(robot_spec.urdf_path):
             raise ValueError(f"URDF {robot_spec.urdf_path!r} does not exist")
         self.spec, self.terrain, self.num_envs = robot_spec, terrain, num_envs
@@ -439,27 +560,24 @@ class PybulletBackend:
             spawn = terrain.tile_centres()[tiles]
         self.tile_of_env = tiles
         self.split = np.array_split(np.arange(num_envs), self.num_workers)
-        ctx = mp.get_context("spawn")
-        self.conns, self.procs = [], []
-        for ids in self.split:
-            patches = [self._patch(tiles[i]) for i in ids]
-            offsets = self._slots(len(ids)) - spawn[ids, :2]
-            a, b = ctx.Pipe()
-            p = ctx.Process(target=_worker, args=(b, robot_spec, patches, offsets, spawn[ids, :2]), daemon=True)
-            p.start()
-            b.close()   # the child holds its end: a crashed worker then reads as EOF, not a hang
-            self.conns.append(a)
-            self.procs.append(p)
+        self.workers = []
         masses = []
-        for c, p in zip(self.conns, self.procs):
-            try:
-                status, val = _recv(c, p)
-            except RuntimeError as e:
-                status, val = "error", str(e)
-            if status != "ok":
-                self.close()
-                raise ValueError(f"PyBullet could not load {robot_spec.urdf_path!r}: {val}")
-            masses += val
+        try:
+            for k in range(self.num_workers):
+                self.workers.append(_Worker(k))
+            for w, ids in zip(self.workers, self.split):
+                w.send((robot_spec, [self._patch(tiles[i]) for i in ids], self._slots(len(ids)) - spawn[ids, :2],
+                        spawn[ids, :2], robots_per_world))
+            self.worlds_per_worker = []
+            for w in self.workers:
+                status, val = w.recv()
+                if status != "ok":   # the worker's own report: the URDF or the world did not load
+                    raise ValueError(f"PyBullet could not load {robot_spec.urdf_path!r}: {val}")
+                masses += val[0]
+                self.worlds_per_worker.append(val[1])
+        except BaseException:   # one worker failed or died: none is left behind
+            self.close()
+            raise
         self.total_mass = float(masses[0])
         self.act_torque = np.zeros((num_envs, robot_spec.num_joints))
         self.unsupported_randomization = ("base_com_offset",)
@@ -487,16 +605,23 @@ class PybulletBackend:
         k = np.arange(n)
         return np.stack([k % cols, k // cols], 1) * pitch
 
-    def _call(self, msgs):
-        for c, m in zip(self.conns, msgs):
-            c.send(m)
-        out = []
-        for c, p in zip(self.conns, self.procs):
-            status, val = _recv(c, p)
+    def _ask(self, workers, msgs):
+        """Send each worker its message, then collect the answers; a failed or dead worker
+        closes them all (the backend cannot go on with part of its envs)."""
+        try:
+            for w, m in zip(workers, msgs):
+                w.send(m)
+            out = [w.recv() for w in workers]
+        except WorkerDied:
+            self.close()
+            raise
+        for status, val in out:
             if status != "ok":
                 raise RuntimeError(f"PyBullet worker failed: {val}")
-            out.append(val)
-        return out
+        return [val for _, val in out]
+
+    def _call(self, msgs):
+        return self._ask(self.workers, msgs)
 
     def _local(self, env_ids):
         env_ids = np.asarray(env_ids, dtype=np.int64)
@@ -550,18 +675,10 @@ class PybulletBackend:
     def render(self, env_id=0, width=640, height=480, camera=None):
         w = int(np.searchsorted([ids[-1] for ids in self.split], env_id))
         local = env_id - self.split[w][0]
-        self.conns[w].send(("render", (int(local), width, height, camera)))
-        status, val = _recv(self.conns[w], self.procs[w])
-        if status != "ok":
-            raise RuntimeError(val)
-        return val
+        return self._ask([self.workers[w]], [("render", (int(local), width, height, camera))])[0]
 
     def describe(self) -> dict:
-        self.conns[0].send(("describe", None))
-        status, val = _recv(self.conns[0], self.procs[0])
-        if status != "ok":
-            raise RuntimeError(val)
-        return val
+        return self._ask(self.workers[:1], [("describe", None)])[0]
 
     # -- benchmark / snapshot helpers ----------------------------------------------------------
     def raw_step(self, substeps=4):
@@ -571,21 +688,13 @@ class PybulletBackend:
         return self._call([("get_state", None)] * self.num_workers)
 
     def set_state(self, st):
-        self._call([("set_state", s[0]) for s in st])   # each worker's (world state id, torques)
+        self._call([("set_state", s[0]) for s in st])   # each worker's (world state ids, torques)
 
     def close(self):
-        for c, p in zip(self.conns, self.procs):
-            try:
-                if p.is_alive():
-                    c.send(("close", None))
-                    c.recv()
-            except (EOFError, BrokenPipeError, OSError):
-                pass
-            p.join(timeout=2)
-            if p.is_alive():
-                p.terminate()
-        self.conns, self.procs = [], []
+        workers, self.workers = getattr(self, "workers", []), []
+        for w in workers:
+            w.close()
 
     def __del__(self):
-        if getattr(self, "procs", None):
+        if getattr(self, "workers", None):
             self.close()

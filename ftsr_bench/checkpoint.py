@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .atomic import replacing
+from .atomic import write_bytes
 from .config import DomainRandomization, TaskConfig
 from .force import ForceCurriculumConfig, ForceGuidanceConfig
 from .learn.config import PPOConfig
@@ -74,8 +74,20 @@ def _tuples(d, cls):
     return cls(**kw)
 
 
+def non_finite_tensors(tensors: dict) -> list[str]:
+    """The names of the floating-point tensors in `tensors` that hold a NaN or an infinity."""
+    return [k for k, v in tensors.items()
+            if isinstance(v, torch.Tensor) and v.is_floating_point() and not bool(torch.isfinite(v).all())]
+
+
 def save(path, method: str, task_cfg: TaskConfig, ppo_cfg: PPOConfig, learner_state: dict,
          weights_only: bool = False, extra: dict | None = None):
+    """Writes a checkpoint atomically; refuses a policy with non-finite weights (a diverged update),
+    so that the last good checkpoint is never replaced by one that cannot act."""
+    bad = non_finite_tensors(learner_state.get("policy") or {})
+    if bad:
+        raise CheckpointError(f"not saving {str(path)!r}: the policy's weights are not finite in {len(bad)} "
+                              f"tensor(s) ({', '.join(bad[:3])}); the training diverged, the last checkpoint is kept")
     d = {"format": FORMAT, "method": method, "task_config": _plain(task_cfg),
          "ppo_config": _plain(ppo_cfg), "extra": extra or {}}
     if weights_only:
@@ -89,8 +101,11 @@ def save(path, method: str, task_cfg: TaskConfig, ppo_cfg: PPOConfig, learner_st
     buf = io.BytesIO()
     torch.save(d, buf)
     payload = buf.getvalue()
-    with replacing(path) as tmp:
-        torch.save({"format": FORMAT, "sha256": hashlib.sha256(payload).hexdigest(), "payload": payload}, tmp)
+    # serialized in memory and written by atomic.write_bytes: torch's file writer reports a full
+    # disk as "[enforce fail at inline_container.cc] unexpected pos", without the path
+    outer = io.BytesIO()
+    torch.save({"format": FORMAT, "sha256": hashlib.sha256(payload).hexdigest(), "payload": payload}, outer)
+    write_bytes(path, outer.getvalue())
 
 
 def load(path):
@@ -136,6 +151,11 @@ def load(path):
                               f"expected {FORMAT!r})")
     if isinstance(d.get("task_config"), dict):
         d["task_config"] = {**LEGACY_TASK_FIELDS, **d["task_config"]}
+    policy = d.get("state", {}).get("policy") if isinstance(d.get("state"), dict) else None
+    bad = non_finite_tensors(policy) if isinstance(policy, dict) else []
+    if bad:
+        raise CheckpointError(f"checkpoint {str(path)!r} has non-finite policy weights in {len(bad)} tensor(s) "
+                              f"({', '.join(bad[:3])}); valid: a checkpoint of a run that had not diverged")
     try:
         task_cfg = _tuples(d["task_config"], TaskConfig)
         ppo_cfg = _tuples(d["ppo_config"], PPOConfig)

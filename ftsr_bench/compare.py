@@ -5,7 +5,10 @@ assist) on that terrain on both backends: the same-backend result feeds the abla
 the other backend's the sim-to-sim block. Cells run in parallel processes up to the core
 count; a finished cell leaves `cells/<name>/result.json` (written atomically) and is skipped
 on re-run, so a killed run loses at most the cells in flight (which resume from their last
-checkpoint). Writes results.md, results.csv, results.json and the training plots."""
+checkpoint). One compare at a time writes a folder (`folder_lock`), and its workers end with it
+(`backends.lifeline`): a killed compare leaves no cell training for nobody. A cell's result
+carries the budget it was trained with, read from its checkpoint. Writes results.md,
+results.csv, results.json and the training plots."""
 from __future__ import annotations
 
 import csv
@@ -18,6 +21,11 @@ from pathlib import Path
 import numpy as np
 
 from . import atomic
+
+
+def _worker_init(parent_pid: int):
+    from backends.lifeline import exit_with_parent
+    exit_with_parent(parent_pid)
 
 
 def run_cell(cell: dict) -> dict:
@@ -39,11 +47,13 @@ def run_cell(cell: dict) -> dict:
           checkpoint_every=max(1, min(25, cell["iterations"])), keep_every=10 ** 9, progress=False,
           log=lambda *a: None)
     ckpt = out / "checkpoint_last.pt"
+    from .checkpoint import load
+    d, trained, _ = load(ckpt)   # the budget it was trained with (a resume keeps the saved one)
     evals = {b: evaluate_checkpoint(ckpt, b, cell["terrain"], cell["episodes"], seed=10_000 + cell["seed"],
                                     num_envs=min(cell["episodes"], 64))
              for b in cell["eval_backends"]}
-    res = {**{k: cell[k] for k in ("method", "backend", "terrain", "seed", "iterations", "num_envs")},
-           "eval": evals}
+    res = {**{k: cell[k] for k in ("method", "backend", "terrain", "seed")},
+           "iterations": int(d["state"]["iteration"]), "num_envs": trained.num_envs, "eval": evals}
     atomic.write_json(done, res)
     return res
 
@@ -186,6 +196,20 @@ def compare(args) -> int:
     if getattr(args, "address", None) is not None and executor != "ray":
         raise ValueError(f"address {args.address!r} is for a Ray cluster; valid: --address with --executor ray")
     out = Path(args.out)
+    from .folder_lock import folder_lock, holder_command
+    with folder_lock(out, holder_command()):
+        return _compare(args, out, methods, robot, backends_, task_backends, terrains, executor)
+
+
+def _started_budget(cell_dir: Path):
+    """num_envs of a cell that has started training (its config.json), else None."""
+    try:
+        return json.loads((cell_dir / "config.json").read_text())["task"]["num_envs"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def _compare(args, out, methods, robot, backends_, task_backends, terrains, executor):
     (out / "cells").mkdir(parents=True, exist_ok=True)
     cells = []
     for method, backend, terrain, seed in itertools.product(methods, backends_, terrains, range(args.seeds)):
@@ -198,6 +222,10 @@ def compare(args) -> int:
     for c in cells:
         result = Path(c["dir"]) / "result.json"
         if not result.exists():
+            started = _started_budget(Path(c["dir"]))
+            if started is not None and started != c["num_envs"]:   # its resume would keep the saved one
+                raise ValueError(f"cell {Path(c['dir']).name} in {out} started training with num_envs {started} "
+                                 f"(asked {c['num_envs']}); valid: the same --num-envs, or another --out")
             todo.append(c)
             continue
         done = json.loads(result.read_text())
@@ -217,7 +245,8 @@ def compare(args) -> int:
     elif todo:
         import multiprocessing as mp
         workers = max(1, min(os.cpu_count() or 1, len(todo)))
-        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
+                                 initializer=_worker_init, initargs=(os.getpid(),)) as pool:
             futs = {pool.submit(run_cell, c): c for c in todo}
             for f in as_completed(futs):
                 r = f.result()

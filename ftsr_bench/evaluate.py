@@ -132,7 +132,7 @@ def evaluate(ac, task_cfg: TaskConfig, backend, terrain, episodes, seed, pose=No
     standing=True evaluates balance from standing resets instead of recovery (warm starts);
     assist_scale and dr (diagnostics only) replay with force guidance at that fixed s, and with
     those DR ranges instead of the paper's table."""
-    per_env_all, env_tiles = [], []
+    per_env_all, env_tiles, sim_failures = [], [], 0
     remaining, round_ = episodes, 0
     spawn_type = spawn_type_of(terrain)
     while remaining > 0:
@@ -144,14 +144,29 @@ def evaluate(ac, task_cfg: TaskConfig, backend, terrain, episodes, seed, pose=No
         task = FallRecoveryTask(cfg)
         m = EpisodeMetrics(n, task.leg_idx, task.spec.success_height, task.spec.fall_height,
                            unactuated_steps=task.unactuated_steps)
-        run_policy(ac, task, task.max_steps, as_teacher=as_teacher, metrics=m)
-        task.backend.close()
-        per_env_all.append(m.result())
+        blown = np.zeros(n, bool)
+
+        def note_failures(task, info, blown=blown):
+            blown[info["sim_failed"]] = True
+        try:
+            run_policy(ac, task, task.max_steps, as_teacher=as_teacher, metrics=m, on_step=note_failures)
+        finally:
+            task.backend.close()
+        result = m.result()
+        # an episode whose simulation blew up is not a rise (the task reset that env mid-episode)
+        result["success"] = result["success"] & ~blown
+        result["sim_failed"] = blown
+        sim_failures += task.sim_failures
+        per_env_all.append(result)
         env_tiles.append(task.tile)   # each env's tile: its type and difficulty level
         remaining -= n
         round_ += 1
     per_env = {k: np.concatenate([r[k] for r in per_env_all]) for k in per_env_all[0]}
+    blown = per_env.pop("sim_failed")
     out = summarize(per_env)
+    # simulator blow-ups: each was reset and its episode counted as a failure
+    out["sim_failures"] = int(sim_failures)
+    out["episodes_with_sim_failure"] = int(blown.sum())
     from .config import POSES
     if pose is None:
         idx = np.concatenate([np.arange(len(r["success"])) for r in per_env_all])

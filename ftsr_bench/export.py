@@ -8,12 +8,13 @@ file alone. ONNX: the model's metadata property `ftsr_bench`; TorchScript: the e
 """
 from __future__ import annotations
 
+import io
 import json
 from pathlib import Path
 
 import torch
 
-from .atomic import replacing
+from .atomic import write_bytes
 from .evaluate import policy_from_checkpoint
 from .learn.networks import StudentPolicy
 
@@ -99,16 +100,20 @@ def export(checkpoint, fmt: str, out) -> Path:
     assert info["inputs"]["obs"]["shape"][1] == n_obs, (info["inputs"]["obs"]["shape"], n_obs)
     text = json.dumps(info)
     ex = (torch.zeros(1, n_obs), torch.zeros(1, n_obs * task_cfg.history))
-    with replacing(out) as tmp:
-        if fmt == "torchscript":
-            traced = torch.jit.trace(model, ex)
-            traced.save(str(tmp), _extra_files={CONTRACT_KEY + ".json": text})
-        else:
-            import onnx
-            torch.onnx.export(model, ex, str(tmp), input_names=["obs", "history"], output_names=["action"],
-                              dynamic_axes={"obs": {0: "batch"}, "history": {0: "batch"}, "action": {0: "batch"}},
-                              dynamo=False)
-            m = onnx.load(str(tmp))
-            onnx.helper.set_model_props(m, {CONTRACT_KEY: text})
-            onnx.save(m, str(tmp))
+    # serialized in memory, written by atomic.write_bytes: torch's TorchScript writer aborts the
+    # whole process on a full disk ("terminate called after throwing an instance of 'c10::Error'")
+    buf = io.BytesIO()
+    if fmt == "torchscript":
+        traced = torch.jit.trace(model, ex)
+        torch.jit.save(traced, buf, _extra_files={CONTRACT_KEY + ".json": text})
+        data = buf.getvalue()
+    else:
+        import onnx
+        torch.onnx.export(model, ex, buf, input_names=["obs", "history"], output_names=["action"],
+                          dynamic_axes={"obs": {0: "batch"}, "history": {0: "batch"}, "action": {0: "batch"}},
+                          dynamo=False)
+        m = onnx.load_from_string(buf.getvalue())
+        onnx.helper.set_model_props(m, {CONTRACT_KEY: text})
+        data = m.SerializeToString()
+    write_bytes(out, data)
     return out

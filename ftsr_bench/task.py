@@ -614,6 +614,7 @@ class FallRecoveryTask:
         obs = self._observe(np.arange(n))
         done = terminated | truncated
         info = {"terms": terms, "costs": costs, "stage": self.stage, "height": self.height.copy(),
+                "sim_failed": blown,
                 "force": self.force.copy(), "torque": self.torque.copy()}
         done_ids = np.flatnonzero(done)
         if len(done_ids):

@@ -17,9 +17,10 @@ import backends
 import robots
 
 from . import checkpoint
-from .atomic import write_csv, write_json
+from .atomic import remove_stale_temporaries, write_csv, write_error, write_json
 from .config import POSES, TaskConfig
 from .envs import FallRecoveryVectorEnv
+from .folder_lock import folder_lock, holder_command
 from .force import ForceGuidanceConfig
 from .learn.config import BF16_CPU_FLAGS, PPOConfig, cpu_bf16_matmul
 
@@ -140,6 +141,13 @@ def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
     return TaskConfig(**task_kw), PPOConfig(**ppo_kw)
 
 
+def check_device(device: str):
+    """A CUDA device on a torch without CUDA is refused before anything is written."""
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        why = "this torch is built without CUDA" if torch.version.cuda is None else "no CUDA GPU is visible"
+        raise ValueError(f"device {device!r} is not available ({why}); valid: cpu")
+
+
 def _rows_up_to(path: Path, iteration: int):
     """A log's header and its rows up to `iteration` (a resume re-runs the later ones)."""
     with open(path, newline="") as f:
@@ -164,10 +172,12 @@ class Logger:
         if not resume and tb_dir.is_dir():   # a fresh run into an old directory: fresh events too
             for f in tb_dir.glob("events.out.tfevents.*"):
                 f.unlink()
+        self.tb_error = None
         try:
             from torch.utils.tensorboard import SummaryWriter
             # a resume re-runs the iterations after its checkpoint: purge_step drops their
             # old events, as _truncate drops their CSV rows
+            self._catch_tb_thread_errors()   # before its thread starts
             self.tb = SummaryWriter(str(tb_dir), purge_step=start_iteration + 1 if resume else None)
         except Exception:  # noqa: BLE001 - TensorBoard is optional at run time
             self.tb = None
@@ -176,6 +186,25 @@ class Logger:
                 self._truncate(start_iteration)
             else:   # a fresh run into an old directory starts a fresh log
                 self.csv_path.unlink()
+
+    def _catch_tb_thread_errors(self):
+        """TensorBoard writes its events from a thread of its own, which on a failed write (a
+        full disk) prints a traceback and dies; its error is kept instead and raised by the next
+        `log` as a one-line WriteError naming the events folder."""
+        import threading
+        previous = threading.excepthook
+
+        def hook(args):
+            frames = []
+            tb = args.exc_traceback
+            while tb is not None:
+                frames.append(tb.tb_frame.f_code.co_filename)
+                tb = tb.tb_next
+            if self.tb_error is None and any("tensorboard" in f for f in frames):
+                self.tb_error = args.exc_value
+                return
+            previous(args)
+        threading.excepthook = hook
 
     def _truncate(self, start_iteration):
         """Drop rows logged after the checkpoint a resume starts from (they are re-run), so
@@ -188,6 +217,8 @@ class Logger:
         write_csv(self.csv_path, [self.fields, *keep])
 
     def log(self, it: int, stats: dict):
+        if self.tb_error is not None:
+            raise write_error(self.out / "tb", self.tb_error)
         self.train_time_s += _iteration_time(stats)
         stats = {**stats, "time/train_total_s": self.train_time_s}
         row = {"iteration": it, **{k: (float(v) if not isinstance(v, str) else v) for k, v in stats.items()}}
@@ -201,11 +232,14 @@ class Logger:
             with open(self.csv_path, newline="") as f:
                 old = list(csv.reader(f))[1:]
             write_csv(self.csv_path, [self.fields, *[r + [""] * (len(self.fields) - len(r)) for r in old]])
-        with open(self.csv_path, "a", newline="") as f:   # every key of the row is a column now
-            w = csv.DictWriter(f, fieldnames=self.fields)
-            if new:
-                w.writeheader()
-            w.writerow(row)
+        try:
+            with open(self.csv_path, "a", newline="") as f:   # every key of the row is a column now
+                w = csv.DictWriter(f, fieldnames=self.fields)
+                if new:
+                    w.writeheader()
+                w.writerow(row)
+        except OSError as e:
+            raise write_error(self.csv_path, e) from None
         if self.tb is not None:
             for k, v in row.items():
                 if k != "iteration" and isinstance(v, float):
@@ -213,7 +247,10 @@ class Logger:
 
     def close(self):
         if self.tb is not None:
-            self.tb.close()
+            try:
+                self.tb.close()
+            except Exception:  # noqa: BLE001 - a failed events flush is not the error to report
+                pass
 
 
 class PeriodicEval:
@@ -341,100 +378,105 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
         if reset_std is not None and not isinstance(reset_std, (int, float)) and len(reset_std) != n_joints:
             raise ValueError(f"reset_std {','.join(map(str, reset_std))} has {len(reset_std)} values; valid: one, "
                              f"or {n_joints} (one per joint of {task_cfg.robot!r}, in the action order)")
-    out.mkdir(parents=True, exist_ok=True)
-    if resume and not resuming:   # said, so a mistyped --out does not pass unnoticed
-        log(f"resume: no {last} yet, starting a fresh run")
-    if resuming:
-        d, saved_task, saved_ppo = checkpoint.load(last)
-        if d["method"] != method.name:   # another learner's state does not load (torch's error said only that)
-            raise ValueError(f"{last} is a {d['method']!r} run; method {method.name!r} cannot resume it; valid: "
-                             f"--method {d['method']}, or another --out for a new run")
-        # an exact resume continues the run as saved: say which of this call's settings it ignores
-        changed = config_changes(task_cfg, saved_task) + config_changes(ppo_cfg, saved_ppo)
-        if changed:
-            log(f"resume: the run's saved configuration is kept; {len(changed)} setting(s) given here differ: "
-                + "; ".join(changed[:4]) + ("; ..." if len(changed) > 4 else ""))
-        task_cfg, ppo_cfg = saved_task, saved_ppo
-    env, learner = build(method, task_cfg, ppo_cfg, seed)
-    if ppo_cfg.update_precision == "bfloat16" and cpu_bf16_matmul() is False:
-        log("warning: update_precision bfloat16 on a CPU without " + " / ".join(BF16_CPU_FLAGS)
-            + ": the update runs ~4x slower than float32 here (README, \"Learner timing\")")
-    if resuming:
-        learner.load_state_dict(d["state"])
-        if "env_state" in d.get("extra", {}) and hasattr(env.task, "load_full_state"):
-            env.task.load_full_state(d["extra"]["env_state"])
-            learner.obs = learner._groups(None, {"groups": env.task.obs, "is_student": env.task.is_student})
-        log(f"resumed from {last} at iteration {learner.iteration}")
-    elif init_from:
-        d0 = warm_start[0]
-        # a weights-only (shipped) checkpoint keeps its learner config at the top level only;
-        # the latent transplant of a proprioception-only learner reads it from the state
-        learner.load_state_dict({"ppo_config": d0["ppo_config"], **d0["state"]}, weights_only_policy=True)
-        if reset_std is not None:
-            with torch.no_grad():
-                learner.policy.log_std.copy_(torch.log(torch.as_tensor(reset_std, dtype=learner.policy.log_std.dtype)
-                                                       .expand_as(learner.policy.log_std)))
-        log(f"initialized weights from {init_from}" + ("" if reset_std is None else f", policy std {reset_std}"))
-        if learner.warm_start_missing:   # e.g. the cost critics of a walk_pretrain source
-            log(f"warm start: {len(learner.warm_start_missing)} tensors not in {init_from} keep their fresh "
-                f"initialization ({', '.join(learner.warm_start_missing[:6])}"
-                + (", ..." if len(learner.warm_start_missing) > 6 else "") + ")")
-        if ppo_cfg.learning_rate > WARM_START_LR_WARN:
-            log(f"warning: initial learning rate {ppo_cfg.learning_rate:g} on a warm start: a fresh Adam's first "
-                f"steps moved such a policy by a KL of ~2.5 in the first update (walking start, std 0.3; ~280 "
-                f"for a trained policy at std 0.08); --learning-rate 1e-4 kept it at ~0.02 (README, \"Decisions\")")
-    # what the configs do not hold (the warm start, its std, the budget, the evaluation) goes in
-    # the run record, so that the folder alone says how its run was made
-    record = run_record(iterations, seed, None if resuming else init_from, None if resuming else reset_std,
-                        checkpoint_every, keep_every, eval_every, eval_episodes, eval_seed, eval_terrain,
-                        eval_backends, cli_args)
-    config = {"method": method.name, "task": checkpoint._plain(task_cfg), "ppo": checkpoint._plain(ppo_cfg),
-              "run": record, "resumes": []}
-    if resuming:   # the first start's record stays; each resume adds its own
+    check_device(ppo_cfg.device)
+    # one writer per folder; what a killed writer left half-written goes first
+    with folder_lock(out, holder_command()):
+        remove_stale_temporaries(out)
+        if resume and not resuming:   # said, so a mistyped --out does not pass unnoticed
+            log(f"resume: no {last} yet, starting a fresh run")
+        if resuming:
+            d, saved_task, saved_ppo = checkpoint.load(last)
+            if d["method"] != method.name:   # another learner's state does not load (torch's error said only that)
+                raise ValueError(f"{last} is a {d['method']!r} run; method {method.name!r} cannot resume it; valid: "
+                                 f"--method {d['method']}, or another --out for a new run")
+            # an exact resume continues the run as saved: say which of this call's settings it ignores
+            changed = config_changes(task_cfg, saved_task) + config_changes(ppo_cfg, saved_ppo)
+            if changed:
+                log(f"resume: the run's saved configuration is kept; {len(changed)} setting(s) given here differ: "
+                    + "; ".join(changed[:4]) + ("; ..." if len(changed) > 4 else ""))
+            task_cfg, ppo_cfg = saved_task, saved_ppo
+        env, learner = build(method, task_cfg, ppo_cfg, seed)
+        if ppo_cfg.update_precision == "bfloat16" and cpu_bf16_matmul() is False:
+            log("warning: update_precision bfloat16 on a CPU without " + " / ".join(BF16_CPU_FLAGS)
+                + ": the update runs ~4x slower than float32 here (README, \"Learner timing\")")
+        if resuming:
+            learner.load_state_dict(d["state"])
+            if "env_state" in d.get("extra", {}) and hasattr(env.task, "load_full_state"):
+                env.task.load_full_state(d["extra"]["env_state"])
+                learner.obs = learner._groups(None, {"groups": env.task.obs, "is_student": env.task.is_student})
+            log(f"resumed from {last} at iteration {learner.iteration}")
+        elif init_from:
+            d0 = warm_start[0]
+            # a weights-only (shipped) checkpoint keeps its learner config at the top level only;
+            # the latent transplant of a proprioception-only learner reads it from the state
+            learner.load_state_dict({"ppo_config": d0["ppo_config"], **d0["state"]}, weights_only_policy=True)
+            if reset_std is not None:
+                with torch.no_grad():
+                    learner.policy.log_std.copy_(torch.log(torch.as_tensor(reset_std, dtype=learner.policy.log_std.dtype)
+                                                           .expand_as(learner.policy.log_std)))
+            log(f"initialized weights from {init_from}" + ("" if reset_std is None else f", policy std {reset_std}"))
+            if learner.warm_start_missing:   # e.g. the cost critics of a walk_pretrain source
+                log(f"warm start: {len(learner.warm_start_missing)} tensors not in {init_from} keep their fresh "
+                    f"initialization ({', '.join(learner.warm_start_missing[:6])}"
+                    + (", ..." if len(learner.warm_start_missing) > 6 else "") + ")")
+            if ppo_cfg.learning_rate > WARM_START_LR_WARN:
+                log(f"warning: initial learning rate {ppo_cfg.learning_rate:g} on a warm start: a fresh Adam's first "
+                    f"steps moved such a policy by a KL of ~2.5 in the first update (walking start, std 0.3; ~280 "
+                    f"for a trained policy at std 0.08); --learning-rate 1e-4 kept it at ~0.02 (README, \"Decisions\")")
+        # what the configs do not hold (the warm start, its std, the budget, the evaluation) goes in
+        # the run record, so that the folder alone says how its run was made
+        record = run_record(iterations, seed, None if resuming else init_from, None if resuming else reset_std,
+                            checkpoint_every, keep_every, eval_every, eval_episodes, eval_seed, eval_terrain,
+                            eval_backends, cli_args)
+        config = {"method": method.name, "task": checkpoint._plain(task_cfg), "ppo": checkpoint._plain(ppo_cfg),
+                  "run": record, "resumes": []}
+        if resuming:   # the first start's record stays; each resume adds its own
+            try:
+                before = json.loads((out / "config.json").read_text())
+            except (OSError, ValueError):
+                before = {}
+            config["run"] = before.get("run")   # None: a run from before run records existed
+            config["resumes"] = [*before.get("resumes", []), {"from_iteration": learner.iteration, **record}]
+            if "fork" in before:   # scripts/fork_run.py: the run this one branched from, and what changed
+                config["fork"] = before["fork"]
+        logger = Logger(out, resume, learner.iteration)
+        evaluator = (PeriodicEval(out, method, task_cfg, eval_episodes, eval_seed, eval_terrain,
+                                  resume, learner.iteration, eval_backends) if eval_every else None)
+        write_json(out / "config.json", config)   # after the logs were read: a resume that fails there adds nothing
+        bar = None
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(total=iterations, initial=learner.iteration, unit="it", file=sys.stderr,
+                       dynamic_ncols=True, mininterval=2.0)
+        start = time.time()
         try:
-            before = json.loads((out / "config.json").read_text())
-        except (OSError, ValueError):
-            before = {}
-        config["run"] = before.get("run")   # None: a run from before run records existed
-        config["resumes"] = [*before.get("resumes", []), {"from_iteration": learner.iteration, **record}]
-        if "fork" in before:   # scripts/fork_run.py: the run this one branched from, and what changed
-            config["fork"] = before["fork"]
-    write_json(out / "config.json", config)
-    logger = Logger(out, resume, learner.iteration)
-    evaluator = (PeriodicEval(out, method, task_cfg, eval_episodes, eval_seed, eval_terrain,
-                              resume, learner.iteration, eval_backends) if eval_every else None)
-    bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=iterations, initial=learner.iteration, unit="it", file=sys.stderr,
-                   dynamic_ncols=True, mininterval=2.0)
-    start = time.time()
-    try:
-        while learner.iteration < iterations:
-            stats = learner.iterate()
-            it = learner.iteration
-            logger.log(it, stats)
+            while learner.iteration < iterations:
+                stats = learner.iterate()
+                it = learner.iteration
+                logger.log(it, stats)
+                if bar is not None:
+                    bar.update(1)
+                    bar.set_postfix_str(f"{stats['steps_per_s']:.0f} st/s h={stats.get('height/mean', 0):.2f} "
+                                        f"stage={stats.get('stage', 0)} succ={stats.get('success_proxy', 0):.2f} "
+                                        f"F={stats.get('force/mean_N', 0):.0f}N")
+                if it % checkpoint_every == 0 or it == iterations:
+                    # the kept file first: a kill between the two leaves `last` before this
+                    # iteration, so the resume re-runs it and writes the kept file again
+                    if it % keep_every == 0 or it == iterations:
+                        save_checkpoint(learner, method, task_cfg, ppo_cfg, out / f"checkpoint_{it:05d}.pt")
+                    save_checkpoint(learner, method, task_cfg, ppo_cfg, last)
+                if evaluator is not None and (it % eval_every == 0 or it == iterations):
+                    for row in evaluator(learner, logger.train_time_s):
+                        log(f"eval it {it} ({row['train_minutes']:.1f} min of training, {row['total_steps']} env steps, "
+                            f"{row['backend']}): {row['success_rate']:.1f} % (front {row['front']}, back {row['back']}, "
+                            f"left {row['left']}, right {row['right']}; E_smth {row['e_smth'] if row['e_smth'] != '' else '-'})")
+        finally:
             if bar is not None:
-                bar.update(1)
-                bar.set_postfix_str(f"{stats['steps_per_s']:.0f} st/s h={stats.get('height/mean', 0):.2f} "
-                                    f"stage={stats.get('stage', 0)} succ={stats.get('success_proxy', 0):.2f} "
-                                    f"F={stats.get('force/mean_N', 0):.0f}N")
-            if it % checkpoint_every == 0 or it == iterations:
-                save_checkpoint(learner, method, task_cfg, ppo_cfg, last)
-                if it % keep_every == 0 or it == iterations:
-                    save_checkpoint(learner, method, task_cfg, ppo_cfg, out / f"checkpoint_{it:05d}.pt")
-            if evaluator is not None and (it % eval_every == 0 or it == iterations):
-                for row in evaluator(learner, logger.train_time_s):
-                    log(f"eval it {it} ({row['train_minutes']:.1f} min of training, {row['total_steps']} env steps, "
-                        f"{row['backend']}): {row['success_rate']:.1f} % (front {row['front']}, back {row['back']}, "
-                        f"left {row['left']}, right {row['right']}; E_smth {row['e_smth'] if row['e_smth'] != '' else '-'})")
-    finally:
-        if bar is not None:
-            bar.close()
-        logger.close()
-    log(f"trained {method.name} for {learner.iteration} iterations "
-        f"({learner.total_steps} env steps) in {time.time() - start:.0f} s -> {out}")
-    return learner
+                bar.close()
+            logger.close()
+        log(f"trained {method.name} for {learner.iteration} iterations "
+            f"({learner.total_steps} env steps) in {time.time() - start:.0f} s -> {out}")
+        return learner
 
 
 def run_record(iterations, seed, init_from, reset_std, checkpoint_every, keep_every, eval_every, eval_episodes,

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import replacing
+from .atomic import replacing, write_error
 from .config import TaskConfig
 from .quiet import c_stderr_silenced
 from .task import FallRecoveryTask
@@ -120,7 +120,27 @@ def write_webm(frames, out) -> Path:
         for f in frames:
             wr.write(np.ascontiguousarray(f[:, :, ::-1]))
         wr.release()
+        # OpenCV's writer drops failed writes (a full disk) without a word: the file is read
+        # back, and one that does not hold every frame fails the write and leaves the old video
+        got = decoded_frames(tmp)
+        if got != len(frames):
+            raise write_error(out, OSError(f"the encoder wrote {got} of {len(frames)} frames"))
     return out
+
+
+def decoded_frames(path) -> int:
+    """How many frames a video file decodes to (0 for an empty or unreadable file)."""
+    import cv2
+    if not Path(path).is_file() or Path(path).stat().st_size == 0:
+        return 0
+    cap = cv2.VideoCapture(str(path))
+    n = 0
+    try:
+        while cap.grab():
+            n += 1
+    finally:
+        cap.release()
+    return n
 
 
 def render_episode(checkpoint, backend, pose, out, **kw) -> Path:
