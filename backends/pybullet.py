@@ -52,8 +52,9 @@ SLOT_GAP = 2.0     # m of void between neighbouring robots' ground patches
 # collision filter: robots (group ROBOT) collide with the ground (group GROUND) only
 GROUND_GROUP, ROBOT_GROUP = 1, 2
 GRAVITY = 9.81     # m/s^2, the worlds' gravity (the lift's weights use it too)
-# robots per PyBullet world; a worker steps its worlds one after another. Measured (raw substep
-# per robot, 512 robots on 2 cores): 47 / 32 / 27 / 26 / 24 us at 256 / 128 / 64 / 32 / 16 a world
+# robots per PyBullet world; a worker steps its worlds one after another, each through all its
+# substeps. Measured (backend step + state per env, 256 / 1,024 envs on 2 cores): 57 / 65 us at 16
+# a world, 59 / 66 us at 32, 64 / 73 us at 64
 ROBOTS_PER_WORLD = 32
 
 
@@ -131,7 +132,7 @@ def _load_ground(c, pb, ground, offset=(0.0, 0.0)):
 def _pybullet():
     """The pybullet module, imported without the "pybullet build time: ..." line its C code
     prints on stderr in every process that imports it (the main one and each worker)."""
-    from ftsr_bench.quiet import c_stderr_silenced
+    from .quiet import c_stderr_silenced
     with c_stderr_silenced():
         import pybullet
     return pybullet
@@ -375,10 +376,7 @@ def _worker(conn, spec, patches, offsets, tiles, per_world):
         return _joint_array([get() for get in get_js])
 
     world_steps = [w.step for w in worlds]
-    # each world's robots, as a slice of the worker's: a substep sets, steps and reads one world
-    # at a time, so that world's data is still in the CPU cache for all three (with all worlds'
-    # torques set first, then every world stepped, then every joint read, the cost per robot grew
-    # with the worker's robot count)
+    # each world's robots, as a slice of the worker's
     world_rows = [slice(k, min(k + per_world, n)) for k in range(0, n, per_world)]
 
     def step_worlds():
@@ -403,21 +401,25 @@ def _worker(conn, spec, patches, offsets, tiles, per_world):
                 if joints is None:
                     joints = read_joints()
                 lift_of = dict(lifted)
-                for _ in range(substeps):
-                    tau = actuate(act.q_target, act.v_target, joints[..., 0], joints[..., 1], act.kp, act.kd,
-                                  act.wheel_mask, act.effort, act.vmax, act.strength)
-                    taus, reads = tau.tolist(), []
-                    for rows, step in zip(world_rows, world_steps):
-                        for i in range(rows.start, rows.stop):
-                            set_tau[i](forces=taus[i])
+                # world-major: every substep of one world, then the next, so that a world's data
+                # stays in the CPU cache for its four substeps (substep-major, all worlds in turn,
+                # cost 30 % more per robot once a worker's worlds outgrew the L3 cache)
+                for rows, step in zip(world_rows, world_steps):
+                    q, a = joints[rows], (act.q_target[rows], act.v_target[rows])
+                    gains = (act.kp[rows], act.kd[rows], act.wheel_mask, act.effort, act.vmax[rows],
+                             act.strength[rows])
+                    for _ in range(substeps):
+                        tau = actuate(*a, q[..., 0], q[..., 1], *gains)
+                        for i, t in zip(range(rows.start, rows.stop), tau.tolist()):
+                            set_tau[i](forces=t)
                             if has[i]:   # a zero wrench needs no calls
                                 robots[i].push(wf[i], wt[i])
                             if lift_of and i in lift_of:
                                 robots[i].lift(lift_of[i])
                         step()
-                        reads += [get() for get in get_js[rows]]
-                    joints = _joint_array(reads)
-                act.torque[:] = tau
+                        q = _joint_array([get() for get in get_js[rows]])
+                    joints[rows] = q
+                    act.torque[rows] = tau
                 conn.send(("ok", None))
             elif cmd == "state":
                 if joints is None:
