@@ -22,7 +22,7 @@ def make(name: str, robot_spec, terrain="flat", num_envs: int = 1, seed: int = 0
         import robots
         robot_spec = robots.get(robot_spec)
     if isinstance(terrain, str):
-        from ftsr_bench.terrain import Terrain  # leaf module: numpy only
+        from .terrain import Terrain
         terrain = Terrain.make(terrain, seed=seed)
     if name == "mujoco":
         from .mujoco import MujocoBackend

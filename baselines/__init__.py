@@ -13,7 +13,7 @@ configure or subclass what `ftsr_bench` defines.
 | `no_swr`             | r^w only (no stage-wise rewards), h_cmd = h3                      |
 | `no_teacher_student` | proprioception-only actor-critic                                  |
 | `ppo_force_guidance` | Eq. 4 force applied, no cost critics, proprioception-only actor:  |
-|                      | plain PPO with the decaying assist (REFERENCE.md's prototype)     |
+|                      | plain PPO with the decaying assist                                |
 | `rma_teacher`        | all envs teachers (privileged upper bound)                        |
 | `host`               | HoST: reward-group critics, action rescaler + force curriculum    |
 | `no_force`           | plain PPO, no assistance                                          |
@@ -23,38 +23,36 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from ftsr_bench.learn.ftsr import FTSR, TaskPPO
-
 
 @dataclass(frozen=True)
 class Method:
+    """A method as data: settings of the recipe schema by dotted key (ftsr_bench.recipe), laid
+    over the defaults, and the learner by its name in `ftsr_bench.learn.LEARNERS`."""
     name: str
-    task: dict = field(default_factory=dict)
-    learner: dict = field(default_factory=dict)
-    learner_class: type = FTSR
+    settings: dict = field(default_factory=dict)
+    learner: str = "FTSR"
     eval_as_teacher: bool = False   # evaluate through the privileged encoder (rma_teacher)
 
 
 METHODS = {m.name: m for m in (
     Method("ftsr"),
-    Method("ftsr_beta0p001", learner={"cost_beta": (0.001, 0.001)}),
-    Method("force_curriculum", task={"assist": "curriculum"}, learner={"use_costs": False}),
-    Method("no_force_guidance", learner={"cost_beta": (0.0, 0.0)}),
-    Method("force_0p02", learner={"cost_beta": (0.02, 0.02)}),
-    Method("no_swr", task={"single_stage": 2}),
-    Method("no_teacher_student", task={"student_fraction": 0.0}, learner={"teacher_student": False}),
+    Method("ftsr_beta0p001", {"ppo.cost_beta": (0.001, 0.001)}),
+    Method("force_curriculum", {"task.assist": "curriculum", "ppo.use_costs": False}),
+    Method("no_force_guidance", {"ppo.cost_beta": (0.0, 0.0)}),
+    Method("force_0p02", {"ppo.cost_beta": (0.02, 0.02)}),
+    Method("no_swr", {"task.single_stage": 2}),
+    Method("no_teacher_student", {"task.student_fraction": 0.0, "ppo.teacher_student": False}),
     # both of FTSR's learner parts off at once (the assist and the stage-wise rewards kept):
-    # the recipe of REFERENCE.md's CPU prototype, which stood up faster than FTSR does here
-    Method("ppo_force_guidance", task={"student_fraction": 0.0},
-           learner={"teacher_student": False, "use_costs": False}, learner_class=TaskPPO),
-    Method("rma_teacher", task={"student_fraction": 0.0}, eval_as_teacher=True),
-    Method("host", task={"assist": "curriculum", "relative_actions": True},
-           learner={"use_costs": False, "reward_groups": ("task", "regularization", "style"),
-                    "group_weights": (2.5, 0.1, 1.0)}, learner_class=TaskPPO),
-    Method("no_force", task={"assist": "none"}, learner={"use_costs": False}, learner_class=TaskPPO),
-    Method("walk_pretrain", task={"assist": "none", "standing_reset": True, "single_stage": 2,
-                                  "unactuated_s": 0.0},
-           learner={"use_costs": False}),
+    # plain PPO with the decaying assist, which stood up faster than FTSR in a CPU prototype
+    Method("ppo_force_guidance", {"task.student_fraction": 0.0, "ppo.teacher_student": False,
+                                  "ppo.use_costs": False}, learner="TaskPPO"),
+    Method("rma_teacher", {"task.student_fraction": 0.0}, eval_as_teacher=True),
+    Method("host", {"task.assist": "curriculum", "task.relative_actions": True, "ppo.use_costs": False,
+                    "ppo.reward_groups": ("task", "regularization", "style"), "ppo.group_weights": (2.5, 0.1, 1.0)},
+           learner="TaskPPO"),
+    Method("no_force", {"task.assist": "none", "ppo.use_costs": False}, learner="TaskPPO"),
+    Method("walk_pretrain", {"task.assist": "none", "task.standing_reset": True, "task.single_stage": 2,
+                             "task.unactuated_s": 0.0, "ppo.use_costs": False}),
 )}
 
 

@@ -183,7 +183,7 @@ def compare(args) -> int:
     import baselines
     from backends import BACKENDS
     from robots import TASK_BACKENDS
-    from .terrain import TERRAIN_NAMES
+    from backends.terrain import TERRAIN_NAMES
     methods = _parse_list(args.methods, tuple(baselines.METHODS), "method")
     robot = getattr(args, "robot", "wheeled_biped")
     backends_ = _parse_list(args.backends, BACKENDS, "backend")

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import numbers
-from dataclasses import dataclass, field, fields
+from dataclasses import MISSING, dataclass, field, fields
 
 from backends import BACKENDS
 from robots import ROBOTS, TASK_BACKENDS
@@ -10,7 +10,7 @@ from robots import ROBOTS, TASK_BACKENDS
 from .force import ForceCurriculumConfig, ForceGuidanceConfig
 from .rewards import TERMS
 from .rise_starts import RISE_START_DRAWS
-from .terrain import TERRAIN_NAMES, terrain_types
+from backends.terrain import TERRAIN_NAMES, terrain_types
 
 POSES = ("front", "back", "left", "right")
 MIRROR_POSES = ("front", "back", "right", "left")   # each pose's mirror image (y -> -y)
@@ -22,6 +22,22 @@ ASSIST_MODES = ("guidance", "curriculum", "none")
 ASSIST_OBSERVERS = ("teacher", "critic")   # who sees the applied assist wrench
 # when a training episode counts as a success (TaskConfig.episode_success)
 EPISODE_SUCCESS_RULES = ("end_height", "rose_and_held")
+
+
+def training_only(default):
+    """A TaskConfig field that only training uses: the evaluation protocol (evaluate.eval_config)
+    sets it back to its default, whatever the policy was trained with."""
+    return field(default=default, metadata={"training_only": True})
+
+
+def training_only_fields(cls=None) -> dict:
+    """{name: default} of the TaskConfig fields marked training_only."""
+    cls = cls or TaskConfig
+    out = {}
+    for f in fields(cls):
+        if f.metadata.get("training_only"):
+            out[f.name] = f.default if f.default is not MISSING else f.default_factory()
+    return out
 
 
 @dataclass(frozen=True)
@@ -62,7 +78,7 @@ class TaskConfig:
     seed: int = 0
     episode_s: float = 20.0
     unactuated_s: float = 0.6
-    idle_s: float = 10.0
+    idle_s: float = training_only(10.0)
     pose: str | None = None              # None: uniform over POSES; "front+back": over those
     student_fraction: float = 0.25       # last quarter of the envs are students
     randomize: bool = True
@@ -86,32 +102,32 @@ class TaskConfig:
     terrain_levels: int = 4
     balanced_poses: bool = False         # eval: env i always starts in POSES[i % 4]
     spawn_type: str | None = None        # eval: spawn only on tiles of this terrain type
-    stagger_start: bool = False          # training: first episodes start at a random time step
+    stagger_start: bool = training_only(False)          # training: first episodes start at a random time step
     initial_stage: int = 0               # stage the schedule starts in (continuing from weights)
     # the stage heights h1, h2, h3 (m): each stage's target h_cmd and the 2/3 rule's thresholds
     # (StageSchedule); None = the robot's (RobotSpec.stage_heights). Why: the wheeled biped's
     # h2 = 0.60 m lies below its 0.65 m success height, and stage 1's height kernel is wide there
     # (0.99 of its top at 0.56 m), so stands settled below the success height and stage 2 never
     # came (docs/sixty_minute_attempts.md, 25th session)
-    stage_heights: tuple[float, float, float] | None = None
+    stage_heights: tuple[float, float, float] | None = training_only(None)
     # Table II rows replaced: (term, w0, w1, w2), w_p the term's weight in stage p, None = off
     # in that stage. Why: stage 1 (r^s) has no wheel_force term, and every run that started in
     # stage 1 learned the rises from the back and the sides but never the one from the front,
     # which every stage-0 run (wheel_force 4.0) learned first (docs/sixty_minute_attempts.md)
-    reward_weights: tuple[tuple[str, float | None, float | None, float | None], ...] = ()
+    reward_weights: tuple[tuple[str, float | None, float | None, float | None], ...] = training_only(())
     # (term, poses): the term counts only in episodes that started from one of these fallen
     # poses (0 elsewhere). Why: stage 0's pull off the ground in stage 1 brought back the front
     # pose's assisted success and cost the back's (docs/sixty_minute_attempts.md)
-    reward_poses: tuple[tuple[str, tuple[str, ...]], ...] = ()
-    pose_curriculum: bool = False        # training: sample the poses the policy still fails more often
-    assist_dropout: float = 0.0          # training: fraction of episodes without any assistance
+    reward_poses: tuple[tuple[str, tuple[str, ...]], ...] = training_only(())
+    pose_curriculum: bool = training_only(False)        # training: sample the poses the policy still fails more often
+    assist_dropout: float = training_only(0.0)          # training: fraction of episodes without any assistance
     # training: each assisted episode gets its own time factor max(0, s - assist_spread * v),
     # v ~ U(0, 1), in place of s of Eq. 4, so the population spans the levels just below s
-    assist_spread: float = 0.0
+    assist_spread: float = training_only(0.0)
     # training: one adaptive time factor s per fallen pose (each lowered or raised by the band
     # on that pose's assisted episodes), so a pose the policy already rises from unaided loses
     # its help without waiting for the hardest one; needs the adaptive schedule on episode_success
-    assist_per_pose: bool = False
+    assist_per_pose: bool = training_only(False)
     # training: one s for all poses until it first falls to or below this, then one per pose,
     # each starting from the one s's state (its value, smoothed statistic and give-back cap) and
     # run as assist_per_pose from then on. Why: with one s the three poses the policy rises from
@@ -121,12 +137,12 @@ class TaskConfig:
     # front's success went to 0 and stayed there to 2,500. Split at 0.2 (iteration 1,095) the
     # front kept s 0.2-0.28, rose at ~1,300, and the run met the 60-minute bar (README, "The
     # 60-minute bar"). None = never split (per pose from the start is assist_per_pose)
-    assist_split_below: float | None = None
+    assist_split_below: float | None = training_only(None)
     # training: motor headroom as part of the help. Each assisted episode's motors get their
     # no-load speeds times 1 + assist_motor_speed * s_ep (s_ep: the episode's time factor, with
     # the spread), so the torque-speed droop (robots.spec velocity_limit) comes back as s falls;
     # unassisted (dropout) episodes and the evaluation protocol have the robot's own motors
-    assist_motor_speed: float = 0.0
+    assist_motor_speed: float = training_only(0.0)
     # who observes the applied assist wrench: "teacher" = its six slots of x_t (the paper: the
     # teacher encoder distils "privileged force parameters"); "critic" = the six slots of x_t are
     # zero and the wrench is appended to the critic state s_t instead (asymmetric actor-critic:
@@ -136,25 +152,25 @@ class TaskConfig:
     # rises (a state drawn from a FIFO of `rise_start_capacity` recorded states, rise_starts.py),
     # unassisted and without the unactuated window: reference-state initialization from the
     # training's own rises; flat ground only (states are stored relative to the spawn point)
-    rise_starts: float = 0.0
-    rise_start_capacity: int = 5000
+    rise_starts: float = training_only(0.0)
+    rise_start_capacity: int = training_only(5000)
     # how a rise start's state is drawn: "uniform" over the bank, "frontier" (a reverse
     # curriculum: start heights the policy gets up from about half the time drawn most) or
     # "stratified" (every start-height bin alike; rise_starts.py)
-    rise_start_draw: str = "uniform"
+    rise_start_draw: str = training_only("uniform")
     # each committed rise also enters the bank as its mirror image (y -> -y, pose left <-> right)
-    rise_start_mirror: bool = False
+    rise_start_mirror: bool = training_only(False)
     # which rises enter the bank: those of the episodes in this lowest-help share of the assist
     # spread (v >= 1 - share, i.e. s_ep <= s - (1 - share) spread) and of unassisted episodes;
     # 1 = every rise (needs assist_spread > 0 when below 1). An experiment whose premise was
     # measured not to hold (rise_starts.py's docstring has the figures)
-    rise_start_help_share: float = 1.0
+    rise_start_help_share: float = training_only(1.0)
     # when a finished training episode counts as a success, for every training-side episode
     # statistic (the episode_success band, the pose curriculum, the rise starts' outcomes, the
     # logged assisted/unassisted success): "end_height" = base above h_succ at the episode's end;
     # "rose_and_held" = the evaluation's rule (metrics.py): rose above h_succ and never dropped
     # below h_fall afterwards. They differ where a 20 s episode does not end standing still
-    episode_success: str = "end_height"
+    episode_success: str = training_only("end_height")
     # contact friction from the DR table's robot friction mu ~ U(0.1, 1.7): "average" = the
     # paper's simulator (IsaacGym/PhysX averages the two shapes' coefficients with the ground's
     # 1.0: (mu + 1) / 2 in [0.55, 1.35]); "robot" = mu itself ([0.1, 1.7]; ice at the low end)
@@ -166,7 +182,7 @@ class TaskConfig:
     # the DR ranges sampled at reset (the paper's table by default; the evaluation protocol
     # always uses the table, see `evaluate.eval_config`); checkpoints written before the field
     # existed load the table, which is what they trained with
-    dr: DomainRandomization = field(default_factory=DomainRandomization)
+    dr: DomainRandomization = field(default_factory=DomainRandomization, metadata={"training_only": True})
 
     def __post_init__(self):
         def bad(name, value, valid):
@@ -184,6 +200,13 @@ class TaskConfig:
             bad("seed", self.seed, "an integer >= 0")
         if self.terrain_levels < 1:
             bad("terrain_levels", self.terrain_levels, "an integer >= 1")
+        for name, ok, valid in (("action_clip", self.action_clip > 0, "> 0"), ("idle_s", self.idle_s > 0, "> 0"),
+                                ("unactuated_s", self.unactuated_s >= 0, ">= 0"),
+                                ("force_gate_mg", self.force_gate_mg >= 0, ">= 0"),
+                                ("max_lin_cmd", self.max_lin_cmd >= 0, ">= 0"),
+                                ("max_yaw_cmd", self.max_yaw_cmd >= 0, ">= 0")):
+            if not ok:
+                bad(name, getattr(self, name), valid)
         if self.robot not in ROBOTS:
             bad("robot", self.robot, ", ".join(ROBOTS))
         if self.backend not in BACKENDS:

@@ -8,12 +8,12 @@ import numpy as np
 import torch
 
 from . import checkpoint
-from .config import DomainRandomization, TaskConfig
+from .config import DomainRandomization, TaskConfig, training_only_fields
 from .learn.config import NETWORK_PRESETS
 from .learn.networks import ActorCritic
 from .metrics import EpisodeMetrics, summarize
 from .task import FallRecoveryTask
-from .terrain import spawn_type_of
+from backends.terrain import spawn_type_of
 
 EVAL_EPISODE_S = 10.0
 EVAL_FRICTION_COMBINE = "average"   # the paper's simulator's contact friction (TaskConfig.friction_combine)
@@ -98,23 +98,23 @@ def eval_config(task_cfg: TaskConfig, backend, terrain, num_envs, seed, pose=Non
                 as_teacher=False, randomize=True, standing=False, spawn_type=None,
                 friction_combine=EVAL_FRICTION_COMBINE,
                 restitution_combine=EVAL_RESTITUTION_COMBINE, dr=None) -> TaskConfig:
-    """The evaluation protocol's task: fixed whatever the policy was trained with (standing
-    resets, staggered or shortened episodes, assist dropout, pose curriculum, per-pose help, rise-state starts are all off,
-    and the stage heights are the robot's; the
+    """The evaluation protocol's task: fixed whatever the policy was trained with (every
+    TaskConfig field marked training-only is at its default: staggered starts, assist dropout and
+    spread, pose curriculum, per-pose help, rise-state starts are off, and the stage heights are
+    the robot's; the episode length and unactuated window are the protocol's; the
     DR friction and restitution rules are the protocol's, EVAL_FRICTION_COMBINE and
     EVAL_RESTITUTION_COMBINE, by default; the DR ranges are the paper's table unless `dr` is
     given, a diagnostic such as scripts/dr_sensitivity.py)."""
-    return dataclasses.replace(
-        task_cfg, backend=backend, terrain=terrain, num_envs=num_envs, seed=seed,
+    protocol = training_only_fields()   # every field the schema marks training-only, at its default
+    protocol.update(
+        backend=backend, terrain=terrain, num_envs=num_envs, seed=seed,
         assist="none", episode_s=EVAL_EPISODE_S, pose=pose, balanced_poses=pose is None,
         standing_reset=standing, unactuated_s=0.0 if standing else TaskConfig.unactuated_s,
-        idle_s=TaskConfig.idle_s, stagger_start=False, assist_dropout=0.0, assist_spread=0.0,
-        assist_motor_speed=0.0, pose_curriculum=False, assist_per_pose=False, assist_split_below=None,
-        rise_starts=0.0, rise_start_help_share=1.0, stage_heights=None, reward_weights=(), reward_poses=(),
         fixed_command=None if command is None else (float(command), 0.0, 0.0),
         student_fraction=0.0 if as_teacher else 1.0, randomize=randomize, spawn_type=spawn_type,
         friction_combine=friction_combine, restitution_combine=restitution_combine,
         dr=DomainRandomization() if dr is None else dr, single_stage=2 if command is not None else task_cfg.single_stage)
+    return dataclasses.replace(task_cfg, **protocol)
 
 
 def with_fixed_assist(cfg: TaskConfig, scale: float) -> TaskConfig:

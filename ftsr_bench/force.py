@@ -117,9 +117,9 @@ class ForceGuidanceConfig:
         if self.adapt_stall and self.schedule != "adaptive":
             raise ValueError(f"ForceGuidanceConfig.adapt_stall = {self.adapt_stall} needs schedule 'adaptive', "
                              f"not {self.schedule!r}")
-        if not self.adapt_giveback >= 0:
-            raise ValueError(f"ForceGuidanceConfig.adapt_giveback = {self.adapt_giveback} must be >= 0 "
-                             f"(0 = s never rises, >= 1 = no limit)")
+        if not 0 <= self.adapt_giveback <= 1:
+            raise ValueError(f"ForceGuidanceConfig.adapt_giveback = {self.adapt_giveback} must be in 0..1 "
+                             f"(0 = s never rises, 1 = no limit)")
         if self.adapt_giveback < 1 and self.schedule != "adaptive":
             raise ValueError(f"ForceGuidanceConfig.adapt_giveback = {self.adapt_giveback} needs schedule "
                              f"'adaptive', not {self.schedule!r}")
@@ -158,7 +158,7 @@ class AdaptiveScale:
 
     With the paper's fixed decay every run here floated on the assist and then collapsed
     (fraction above h2 from ~0.5 to 0) while s fell from 0.4 to 0.25: assistance was withdrawn
-    faster than the policy adapted (REFERENCE.md's prototype saw the same). This rule holds s
+    faster than the policy adapted (docs/reference.md's prototype saw the same). This rule holds s
     where the policy still succeeds and lowers it only after it does.
 
     With `cfg.adapt_stall` > 0 it also counts the updates since s last reached a new low on
@@ -258,7 +258,7 @@ def assist_costs(force, torque, cfg: ForceGuidanceConfig):
 
 @dataclass(frozen=True)
 class ForceCurriculumConfig:
-    """HoST's force curriculum (REFERENCE.md): an upward force while nearly upright,
+    """HoST's force curriculum (docs/reference.md): an upward force while nearly upright,
     decreased at resets whenever the resetting envs stood up on average."""
     f_start: float = 163.0        # N (HoST: 200 N on a 35 kg G1, ~0.6 m g; here 0.6 m g)
     f_step: float = 20.0          # N removed per decay event

@@ -87,7 +87,7 @@ from .rewards import TABLE_II, RewardInputs, RewardTable, StageSchedule
 from .rise_starts import RiseStateBank, pack, state_dim, state_mirror, unpack
 from .rotations import projected_gravity, quat_from_euler, quat_rotate_inverse, yaw_of
 from .symmetry import POLAR, PSEUDO, QUAT, SignedPermutation, grid_mirror, joint_mirror, link_mirror, vectors
-from .terrain import Terrain
+from backends.terrain import Terrain
 
 POLICY_DT = 0.02
 DECIMATION = 4

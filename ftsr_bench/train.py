@@ -27,7 +27,8 @@ from .learn.config import BF16_CPU_FLAGS, PPOConfig, cpu_bf16_matmul
 
 def build(method, task_cfg: TaskConfig, ppo_cfg: PPOConfig, seed: int):
     env = FallRecoveryVectorEnv(task_cfg)
-    learner = method.learner_class(env, ppo_cfg, seed=seed)
+    from .learn import learner_class
+    learner = learner_class(method.learner)(env, ppo_cfg, seed=seed)
     return env, learner
 
 
@@ -123,13 +124,13 @@ def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
     if o.episode_s is not None:   # shorter episodes: more resets, i.e. more get-up attempts per step
         # (the lying-idle limit stays 10 s: a 3 s limit ended slow rises as failures)
         task_kw.update(episode_s=float(o.episode_s))
-    task_kw.update(method.task)
+    task_kw.update({k[5:]: v for k, v in method.settings.items() if k.startswith("task.")})
     # exploration noise std 0.5 (x action scale 0.6 rad on the leg pitch joints): with 1.0 the
     # PD-driven joint accelerations made Table II's dof_acc term the largest of all
     # the CPU preset also shares one critic trunk between the reward and cost values
     ppo_kw = dict(network=o.network, device=o.device, init_std=0.5, shared_critic=o.network == "cpu",
                   update_precision=o.update_precision, compile_update=o.compile_update)
-    ppo_kw.update(method.learner)
+    ppo_kw.update({k[4:]: v for k, v in method.settings.items() if k.startswith("ppo.")})
     # the options that override the preset only where given (None: the preset's value)
     overrides = {"entropy_coef": o.entropy_coef, "learning_rate": o.learning_rate, "desired_kl": o.desired_kl,
                  "desired_kl_unassisted": o.desired_kl_unassisted, "max_std": o.max_std, "epochs": o.ppo_epochs,

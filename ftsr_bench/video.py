@@ -9,9 +9,9 @@ import numpy as np
 
 from .atomic import replacing, write_error
 from .config import TaskConfig
-from .quiet import c_stderr_silenced
+from backends.quiet import c_stderr_silenced
 from .task import FallRecoveryTask
-from .terrain import MAX_SLOPE_DEG, TERRAIN_TYPES, spawn_type_of
+from backends.terrain import MAX_SLOPE_DEG, TERRAIN_TYPES, spawn_type_of
 
 FPS = 25   # every second policy step (50 Hz)
 

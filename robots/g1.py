@@ -23,7 +23,7 @@ ARM = ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow", "wrist_roll")
 JOINTS = tuple(f"left_{j}_joint" for j in LEG) + tuple(f"right_{j}_joint" for j in LEG) + \
     ("waist_yaw_joint",) + tuple(f"left_{j}_joint" for j in ARM) + tuple(f"right_{j}_joint" for j in ARM)
 DEFAULT = {"hip_pitch": -0.1, "knee": 0.3, "ankle_pitch": -0.2, "elbow": 0.3}
-# HoST's PD gains (REFERENCE.md): hip 150/4, knee 200/6, ankle 40/2, the rest 100/4
+# HoST's PD gains (docs/reference.md): hip 150/4, knee 200/6, ankle 40/2, the rest 100/4
 GAINS = {"hip_pitch": (150, 4), "hip_roll": (150, 4), "hip_yaw": (150, 4), "knee": (200, 6),
          "ankle_pitch": (40, 2), "ankle_roll": (40, 2)}
 

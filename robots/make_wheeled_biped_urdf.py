@@ -1,4 +1,4 @@
-"""Writes `robots/urdf/wheeled_biped.urdf` from the published JiaRan facts (REFERENCE.md).
+"""Writes `robots/urdf/wheeled_biped.urdf` from the published JiaRan facts (docs/reference.md).
 
 Run `python -m robots.make_wheeled_biped_urdf` after changing a number here; the committed
 URDF is this script's output (a test checks they agree).

@@ -1,4 +1,4 @@
-"""The wheeled biped's RobotSpec (published JiaRan facts, REFERENCE.md)."""
+"""The wheeled biped's RobotSpec (published JiaRan facts, docs/reference.md)."""
 from __future__ import annotations
 
 from .make_wheeled_biped_urdf import URDF_PATH

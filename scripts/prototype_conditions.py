@@ -1,4 +1,4 @@
-"""The suite's learner on the conditions of REFERENCE.md's throwaway prototype (the source of
+"""The suite's learner on the conditions of docs/reference.md's throwaway prototype (the source of
 issue 7's 60-minute bar): no domain randomization, fallen on the back or the front only, motors
 without the torque-speed droop (the prototype had none: its rise was a < 0.5 s kip-up). A
 diagnostic of what the bar's premise transfers to; not a training recipe. The motors changed
@@ -52,8 +52,10 @@ def _run(cond, rest):
                                randomize=cond.keep_dr)["success_rate"] for p in cond.poses.split("+")}
             print(ckpt, f"{sum(per.values()) / len(per):.1f} %", per, flush=True)
         return 0
-    args = cli.build_parser().parse_args(["train", *[a for a in rest if a != "--"]])
-    cli.train_from_args(args, lambda t: dataclasses.replace(t, pose=cond.poses, randomize=cond.keep_dr))
+    args = cli.build_parser().parse_args(["train", *[a for a in rest if a != "--"],
+                                          "--set", f'task.pose="{cond.poses}"',
+                                          "--set", f"task.randomize={'true' if cond.keep_dr else 'false'}"])
+    cli.train_from_args(args)
     return 0
 
 

@@ -45,58 +45,63 @@ def cli_in_process(*args):
     (["train", "--terrain", "lava"], "valid choices: flat, slope, steps, discrete, rough, mixed"),
     (["eval", "--checkpoint", "x.pt", "--terrain", "flat+lava"], "or distinct types joined by '+'"),
     (["eval", "--checkpoint", "x.pt", "--restitution-combine", "max"], "valid choices: average, robot"),
-    (["train", "--force-schedule", "linear"], "valid choices: time, adaptive"),
-    (["train", "--adapt-band", "0.6,0.2"], "valid: LOW,HIGH with 0 <= LOW <= HIGH <= 1"),
-    (["train", "--update-precision", "fp16"], "valid choices: float32, bfloat16"),
+    (["train", "--set", "task.force.schedule=linear"], "task.force.schedule 'linear' is not valid; valid choices: time, adaptive"),
+    (["train", "--set", "task.force.adapt_low=0.6", "--set", "task.force.adapt_high=0.2"], "adapt_low"),
+    (["train", "--set", "ppo.update_precision=fp16"], "valid: float32, bfloat16"),
     (["train", "--method", "magic"], "valid choices: ftsr"),
     (["train", "--num-envs", "0"], "out of range"),
-    (["train", "--entropy-coef", "-0.1"], "out of range"),
-    (["train", "--desired-kl", "0"], "desired-kl 0.0 out of range"),
+    (["train", "--set", "ppo.entropy_coef=-0.1"], "ppo.entropy_coef"),
+    (["train", "--set", "ppo.desired_kl=0"], "ppo.desired_kl = 0.0 is not valid; valid: > 0"),
     (["train", "--eval-every", "-5"], "eval-every -5 out of range"),
-    (["train", "--ppo-epochs", "0"], "ppo-epochs 0 out of range; valid: 1..50"),
-    (["train", "--num-steps", "0"], "num-steps 0 out of range; valid: 1..10000"),
-    (["train", "--self-imitation", "-1"], "self-imitation -1.0 out of range"),
-    (["train", "--assist-per-pose", "--iterations", "1"], "assist_per_pose True is not valid"),
-    (["train", "--assist-split-below", "0.2", "--iterations", "1"], "assist_split_below 0.2 is not valid"),
-    (["train", "--assist-split-below", "2"], "assist-split-below 2.0 out of range; valid: 0.0..1.0"),
-    (["train", "--self-imitation-pose-draw", "pose"], "valid choices: equal, size"),
-    (["train", "--self-imitation", "1", "--self-imitation-pose-draw", "size", "--iterations", "1"],
+    (["train", "--set", "ppo.epochs=0"], "ppo.epochs/minibatches = (0, 4) is not valid; valid: >= 1"),
+    (["train", "--set", "ppo.num_steps=0"], "ppo.num_steps = 0 is not valid; valid: 1..10000"),
+    (["train", "--set", "ppo.num_steps=2.5"], "setting ppo.num_steps = 2.5 is not valid; valid: an integer"),
+    (["train", "--set", "ppo.imitation_coef=-1"], "ppo.imitation_coef = -1.0 is not valid; valid: >= 0 (0 = off)"),
+    (["train", "--set", "task.assist_per_pose=true", "--iterations", "1"], "assist_per_pose True is not valid"),
+    (["train", "--set", "task.assist_split_below=0.2", "--iterations", "1"], "assist_split_below 0.2 is not valid"),
+    (["train", "--set", "task.assist_per_pose=yes"], "setting task.assist_per_pose = 'yes' is not valid; valid: true/false"),
+    (["train", "--set", "ppo.imitation_pose_draw=pose"], "valid: equal, size"),
+    (["train", "--set", "ppo.imitation_coef=1", "--set", "ppo.imitation_pose_draw=size", "--iterations", "1"],
      "imitation_pose_draw = 'size' is not valid; valid: 'equal' unless imitation_per_pose"),
-    (["train", "--adapt-stall", "100", "--iterations", "1"],
+    (["train", "--set", "task.force.adapt_stall=100", "--iterations", "1"],
      "adapt_stall = 100 needs schedule 'adaptive', not 'time'"),
-    (["train", "--adapt-stall-factor", "1.5"], "adapt-stall-factor 1.5 out of range"),
-    (["train", "--adapt-giveback", "1.5"], "adapt-giveback 1.5 out of range"),
-    (["train", "--stage-heights", "0.4,0.3,0.75"], "invalid stage-heights '0.4,0.3,0.75'; valid: H1,H2,H3"),
-    (["train", "--reward-weight", "wheel=1,2,3"], "invalid reward-weight 'wheel=1,2,3'; valid: TERM=W0,W1,W2"),
-    (["train", "--reward-weight", "no_fly=1,2"], "invalid reward-weight 'no_fly=1,2'; valid: TERM=W0,W1,W2"),
-    (["train", "--reward-poses", "height_floor=front,top"],
-     "invalid reward-poses 'height_floor=front,top'; valid: TERM=POSE[,POSE...]"),
-    (["train", "--adapt-giveback", "0.2", "--iterations", "1"],
-     "adapt_giveback = 0.2 needs schedule 'adaptive', not 'time'"),
-    (["train", "--symmetry", "mirror"], "valid choices: none, augment"),
-    (["train", "--symmetry-coef", "-1"], "symmetry-coef -1.0 out of range"),
-    (["train", "--rise-starts", "1.5"], "rise-starts 1.5 out of range"),
-    (["train", "--rise-starts", "0.3", "--terrain", "mixed", "--iterations", "1"],
+    (["train", "--set", "task.stage_heights=[0.4, 0.3, 0.75]"], "stage_heights"),
+    (["train", "--set", "task.stage_heights=[0.4, 0.7]"],
+     "setting task.stage_heights = [0.4, 0.7] is not valid; valid: a list of 3 (a number, a number, a number) or none"),
+    (["train", "--set", 'task.reward_weights=[["wheel", 1, 2, 3]]'], "wheel"),
+    (["train", "--set", "ppo.symmetry=mirror"], "valid: none, augment"),
+    (["train", "--set", "task.rise_starts=1.5"], "rise_starts"),
+    (["train", "--set", "task.rise_starts=0.3", "--terrain", "mixed", "--iterations", "1"],
      "terrain 'mixed' is not valid; valid choices: flat"),
-    (["train", "--rise-start-draw", "top"], "unknown rise-start-draw 'top'; valid choices: uniform, frontier, stratified"),
-    (["train", "--episode-success", "final"],
-     "unknown episode-success 'final'; valid choices: end_height, rose_and_held"),
-    (["train", "--eval-terrain", "lava"], "unknown terrain 'lava'; valid choices: flat"),
-    (["train", "--desired-kl-unassisted", "0"], "desired-kl-unassisted 0.0 out of range; valid: 0.0001..1.0"),
-    (["train", "--eval-backends", "mujoco,bullet"], "invalid eval-backends 'mujoco,bullet'; valid: distinct names among mujoco, pybullet"),
-    (["train", "--eval-backends", "pybullet,pybullet"], "invalid eval-backends 'pybullet,pybullet'; valid: distinct"),
-    (["train", "--assist-form", "gravity"], "unknown assist-form 'gravity'; valid choices: wrench, lift"),
-    (["train", "--lift-max", "1.5"], "lift-max 1.5 out of range"),
-    (["train", "--assist-form", "lift", "--force-withdraw", "height", "--iterations", "1"],
-     "form 'lift' takes withdraw 'scale'"),
-    (["train", "--critic-warmup", "-1"], "critic-warmup -1 out of range; valid: 0..100000"),
-    (["train", "--reset-std", "0.3", "--iterations", "1"], "needs init_from"),
-    (["train", "--reset-std", "0.3,5", "--iterations", "1"], "reset-std 5.0 out of range; valid: 0.05..2.0"),
-    (["train", "--reset-std", "0.3,0.9", "--init-from", "checkpoints/walk_pretrain_wheeled_biped.pt",
+    (["train", "--set", "task.rise_start_draw=top"], "rise_start_draw"),
+    (["train", "--set", "task.episode_success=final"], "episode_success"),
+    (["train", "--set", "run.eval_terrain=lava"], "run.eval_terrain = 'lava' is not valid; valid: a terrain name"),
+    (["train", "--set", 'run.eval_backends=["mujoco", "bullet"]'],
+     "run.eval_backends = ('mujoco', 'bullet') is not valid; valid: none, or distinct names among mujoco, pybullet"),
+    (["train", "--set", "run.reset_std=0.3", "--iterations", "1"], "needs init_from"),
+    (["train", "--set", "run.reset_std=[0.3, 5]"], "run.reset_std = (0.3, 5.0) is not valid; valid: none, or one or per-joint values in 0.05..2.0"),
+    (["train", "--set", "run.reset_std=[0.3, 0.9]", "--init-from", "checkpoints/walk_pretrain_wheeled_biped.pt",
       "--iterations", "1", "--out", "{tmp}/new"], "has 2 values; valid: one, or 8"),
     (["train", "--robot", "g1_23dof", "--init-from", "checkpoints/walk_pretrain_wheeled_biped.pt", "--iterations", "1",
       "--out", "{tmp}"], "is a 'wheeled_biped' checkpoint, not one of robot 'g1_23dof'"),
-    (["train", "--reset-std", "0.3", "--resume", "--out", "{tmp}"], "does not apply to a resume"),
+    (["train", "--set", "run.reset_std=0.3", "--resume", "--out", "{tmp}"], "does not apply to a resume"),
+    # the settings interface as a new user meets it
+    (["train", "--set", "task.forse.adapt_low=0.2"],
+     "unknown setting 'task.forse.adapt_low'; closest: task.force.adapt_low"),
+    (["train", "--set", "entropy_coef=0.01"], "unknown setting 'entropy_coef'; closest: ppo.entropy_coef"),
+    (["train", "--set", "ppo.entropy_coef"], "--set 'ppo.entropy_coef' is not KEY=VALUE"),
+    (["train", "--set", "task.seed=3"], "setting task.seed is set by run.seed; valid: --set run.seed=VALUE"),
+    (["train", "--config", "{tmp}/missing.toml"], "recipe '{tmp}/missing.toml' does not exist"),
+    (["train", "--config", "{tmp}"], "recipe '{tmp}' does not exist; valid: a file"),
+    (["train", "--entropy-coef", "0.002"],
+     "option --entropy-coef was replaced by a setting: --set ppo.entropy_coef=VALUE (docs/config.md"),
+    (["train", "--pose-curriculum"], "option --pose-curriculum was replaced by a setting: --set task.pose_curriculum=true"),
+    (["train", "--adapt-band=0.3,0.5"], "--set task.force.adapt_low=VALUE"),
+    (["config", "show", "--set", "ppo.learning_rat=1e-4"], "unknown setting 'ppo.learning_rat'; closest: ppo.learning_rate"),
+    (["fork", "--checkpoint", "checkpoints/ftsr_hour_flat_s12.pt", "--set", "run.iterations=5", "--out", "{tmp}/f"],
+     "setting run.iterations is the run's, not the checkpoint's"),
+    (["fork", "--checkpoint", "checkpoints/ftsr_hour_flat_s12.pt", "--set", "task.assist_dropot=0.1", "--out", "{tmp}/f"],
+     "unknown setting 'task.assist_dropot'; closest: task.assist_dropout"),
     (["eval", "--checkpoint", "x.pt", "--episodes", "-3"], "out of range"),
     (["render", "--pose", "upside", "--out", "x.webm"], "valid choices: front, back, left, right"),
     (["render", "--level", "0", "--out", "x.webm"], "level 0 out of range; valid: 1..4"),
@@ -124,7 +129,7 @@ def cli_in_process(*args):
      "backend 'pybullet' is not valid for robot 'g1_23dof'; valid choices: mujoco"),
     (["train", "--robot", "g1_23dof", "--backend", "pybullet", "--iterations", "1", "--out", "{tmp}/g1"],
      "backend 'pybullet' is not valid for robot 'g1_23dof'; valid choices: mujoco"),
-    (["train", "--robot", "g1_23dof", "--eval-every", "1", "--eval-backends", "mujoco,pybullet", "--iterations", "1",
+    (["train", "--robot", "g1_23dof", "--eval-every", "1", "--set", "run.eval_backends=[\"mujoco\", \"pybullet\"]", "--iterations", "1",
       "--out", "{tmp}/g1"], "backend 'pybullet' is not valid for robot 'g1_23dof'; valid choices: mujoco"),
     (["compare", "--address", "10.0.0.1:6379", "--out", "{tmp}"],
      "address '10.0.0.1:6379' is for a Ray cluster; valid: --address with --executor ray"),
@@ -136,6 +141,9 @@ def test_bad_input_one_line_exit_2(args, needle, tmp_path):
         shutil.copy("checkpoints/ftsr_wheeled_biped.pt", tmp_path / "checkpoint_last.pt")
         args = [a.replace("{tmp}", str(tmp_path)) for a in args]
         needle = needle.replace("{tmp}", str(tmp_path))
+    if args[:1] == ["train"]:   # were a row accepted, it trains one iteration, not the default 800
+        args = args + (["--iterations", "1"] if "--iterations" not in args else []) + \
+            (["--out", str(tmp_path / "accepted")] if "--out" not in args else [])
     code, stderr, shown = cli_in_process(*args)
     assert code == 2, stderr
     lines = [l for l in stderr.strip().splitlines() if l.strip()]
@@ -159,7 +167,7 @@ def test_an_error_whose_text_starts_with_a_newline_still_names_its_reason(monkey
 
 @pytest.mark.parametrize("args,needle", [
     (["train", "--terrain", "lava"], "valid choices: flat, slope"),                    # argparse's error
-    (["train", "--reset-std", "0.3", "--iterations", "1"], "needs init_from"),           # a config's error
+    (["train", "--set", "run.reset_std=0.3", "--iterations", "1"], "needs init_from"),   # a config's error
 ])
 def test_console_script_bad_input_one_line_exit_2(args, needle, tmp_path):
     # the installed `ftsr-bench` (what `make demo` runs), in a fresh process: its imports print nothing
@@ -211,61 +219,14 @@ def test_bench_sim_json(tmp_path):
     assert "backend / raw" in r.stdout
 
 
-def test_train_flags_map_onto_train_options():
-    """Every TrainOptions field has a `train` flag whose default is the field's default, and the
-    flags reach the learner's and the task's configs."""
-    import baselines
-    from ftsr_bench.cli import build_parser, train_options
-    from ftsr_bench.train import TrainOptions, configs_for
-    parser = build_parser()
-    assert train_options(parser.parse_args(["train"])) == TrainOptions()
-    args = parser.parse_args(["train", "--entropy-coef", "0.002", "--learning-rate", "1e-4", "--desired-kl", "0.02",
-                              "--assist-dropout", "0.3", "--adapt-band", "0.5,0.7", "--episode-s", "6",
-                              "--assist-spread", "0.9", "--force-withdraw", "height",
-                              "--assist-motor-speed", "3", "--max-std", "0.35",
-                              "--ppo-epochs", "3", "--student-epochs", "2", "--critic-warmup", "20",
-                              "--num-steps", "12", "--self-imitation", "0.5", "--self-imitation-max-scale", "0.05",
-                              "--self-imitation-per-pose", "--self-imitation-pose-draw", "size",
-                              "--assist-per-pose", "--force-schedule", "adaptive",
-                              "--adapt-statistic", "episode_success", "--adapt-stall", "150",
-                              "--adapt-stall-factor", "0.4", "--no-adapt-stall-ceiling", "--adapt-giveback", "0.1",
-                              "--stage-heights", "0.4,0.7,0.75",
-                              "--reward-weight", "wheel_force=4,2.5,off", "--reward-weight", "no_fly=off,off,-0.2",
-                              "--reward-poses", "height_floor=front,left",
-                              "--symmetry", "augment", "--symmetry-coef", "0.5"])
-    task, ppo = configs_for(baselines.get("ftsr"), "wheeled_biped", "mujoco", "mixed", 8, 10, 0,
-                            train_options(args))
-    assert (ppo.entropy_coef, ppo.learning_rate, ppo.desired_kl, ppo.max_std) == (0.002, 1e-4, 0.02, 0.35)
-    assert (ppo.epochs, ppo.student_epochs, ppo.critic_warmup, ppo.num_steps) == (3, 2, 20, 12)
-    assert (ppo.imitation_coef, ppo.imitation_max_scale, ppo.imitation_per_pose) == (0.5, 0.05, True)
-    assert ppo.imitation_pose_draw == "size"
-    assert (ppo.symmetry, ppo.symmetry_coef) == ("augment", 0.5)
-    assert task.assist_per_pose and task.force.schedule == "adaptive"
-    assert (task.assist_dropout, task.episode_s, task.force.adapt_low, task.force.adapt_high) == (0.3, 6.0, 0.5, 0.7)
-    assert task.assist_spread == 0.9 and task.force.withdraw == "height" and task.assist_motor_speed == 3.0
-    flat, _ = configs_for(baselines.get("ftsr"), "wheeled_biped", "mujoco", "flat", 8, 10, 0, train_options(
-        parser.parse_args(["train", "--rise-starts", "0.25", "--rise-start-capacity", "800",
-                           "--rise-start-draw", "frontier", "--rise-start-mirror",
-                           "--episode-success", "rose_and_held", "--assist-form", "lift", "--lift-max", "0.6"])))
-    assert (flat.rise_starts, flat.rise_start_capacity, flat.rise_start_draw) == (0.25, 800, "frontier")
-    assert flat.rise_start_mirror and flat.episode_success == "rose_and_held"
-    assert task.episode_success == "end_height"   # the default: every documented run's rule
-    assert (flat.force.form, flat.force.lift_max) == ("lift", 0.6) and task.force.form == "wrench"
-    assert (task.force.adapt_stall, task.force.adapt_stall_factor, task.force.adapt_stall_ceiling) == (150, 0.4, False)
-    assert task.force.adapt_giveback == 0.1 and flat.force.adapt_giveback == 1.0
-    assert task.stage_heights == (0.4, 0.7, 0.75) and flat.stage_heights is None
-    assert task.reward_weights == (("wheel_force", 4.0, 2.5, None), ("no_fly", None, None, -0.2))
-    assert flat.reward_weights == ()
-    assert task.reward_poses == (("height_floor", ("front", "left")),) and flat.reward_poses == ()
-
-
 def test_every_flag_has_help_with_its_choices_default_and_range():
     """`--help` of every command says what each flag is; a flag of named choices lists them, and a
     flag with a default or a numeric range states it (from the parser itself, so it cannot drift)."""
     from ftsr_bench.cli import build_parser
     parser = build_parser()
     commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices
-    assert set(commands) == {"demo", "train", "eval", "render", "bench-sim", "consistency", "export", "compare"}
+    assert set(commands) == {"demo", "train", "config", "fork", "eval", "render", "bench-sim", "consistency",
+                             "export", "compare"}
     for name, sub in commands.items():
         for action in sub._actions:
             if action.option_strings and action.dest != "help":
@@ -274,10 +235,9 @@ def test_every_flag_has_help_with_its_choices_default_and_range():
     assert "--backend {mujoco,pybullet} simulator (default: mujoco)" in helps["eval"]
     assert "--pose {front,back,left,right}" in helps["eval"]
     assert "(default: 200; valid 1..100000)" in helps["eval"]              # --episodes
-    assert "(default: 512; valid 1..65536)" in helps["train"]              # --num-envs
-    assert "(default: 0.3,0.5)" in helps["train"]                          # --adapt-band, a tuple
+    assert "task.num_envs: parallel training envs (default 512) (valid 1..65536)" in helps["train"]
     assert "{onnx,torchscript}" in helps["export"] and "(default: torchscript)" in helps["export"]
     # a help that states its default itself is not given a second one
-    assert "(default 5000) (default" not in helps["train"] and "(default: 5000" not in helps["train"]
+    assert "(default 512) (default" not in helps["train"] and "(default: 512" not in helps["train"]
     # store_true flags have no default to state
     assert "--standing start standing (balance test of a warm start) --" in helps["eval"]

@@ -204,7 +204,7 @@ def test_the_lock_is_released_when_its_holder_is_killed(tmp_path):
 def reference_run(tmp_path_factory):
     """An unkilled run: 6 iterations, a checkpoint every 2, kept every 4."""
     out = tmp_path_factory.mktemp("reference")
-    r = cli("train", *TINY, "--iterations", "6", "--checkpoint-every", "2", "--keep-every", "4", "--out", out)
+    r = cli("train", *TINY, "--iterations", "6", "--set", "run.checkpoint_every=2", "--set", "run.keep_every=4", "--out", out)
     assert r.returncode == 0, r.stderr[-2000:]
     return out
 
@@ -235,7 +235,7 @@ def test_a_kill_during_a_checkpoint_write_loses_nothing(tmp_path, reference_run,
     the last checkpoint on disk still loads, the resume writes the kept file after all, the
     half-written temporary is removed, and the run ends with the unkilled run's weights."""
     out = tmp_path / "run"
-    args = ["train", *TINY, "--iterations", "6", "--checkpoint-every", "2", "--keep-every", "4", "--out", str(out)]
+    args = ["train", *TINY, "--iterations", "6", "--set", "run.checkpoint_every=2", "--set", "run.keep_every=4", "--out", str(out)]
     r = subprocess.run([sys.executable, "-c", KILL_IN_WRITE, target, *args], capture_output=True, text=True,
                        timeout=600)
     assert r.returncode == -signal.SIGKILL, r.stderr[-2000:]
@@ -254,7 +254,7 @@ def test_a_kill_at_a_random_moment_of_training_loses_nothing(tmp_path, reference
     run's weights and log."""
     rng = random.Random(int(time.time()))
     out = tmp_path / "run"
-    args = ["train", *TINY, "--iterations", "6", "--checkpoint-every", "2", "--keep-every", "4", "--out", str(out)]
+    args = ["train", *TINY, "--iterations", "6", "--set", "run.checkpoint_every=2", "--set", "run.keep_every=4", "--out", str(out)]
     moments = []
     for _ in range(2):
         p = subprocess.Popen([*CLI, *args, "--resume"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -387,7 +387,7 @@ def test_render_onto_a_full_disk_fails_and_keeps_the_old_video(disk):
 
 def test_training_onto_a_full_disk_fails_in_one_line_and_keeps_the_last_checkpoint(disk):
     out = disk.path / "run"
-    args = ["train", *TINY, "--checkpoint-every", "1", "--out", out]
+    args = ["train", *TINY, "--set", "run.checkpoint_every=1", "--out", out]
     r = disk.run(*args, "--iterations", "1")
     assert r.returncode == 0, r.stderr[-2000:]
     disk.fill()

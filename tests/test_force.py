@@ -205,7 +205,7 @@ def test_giveback_cap_keeps_s_near_the_lowest_it_reached():
     for _ in range(5):
         c.update(0.0)
     assert c.scale == pytest.approx(1.0)
-    with pytest.raises(ValueError, match="adapt_giveback = -0.1 must be >= 0"):
+    with pytest.raises(ValueError, match="adapt_giveback = -0.1 must be in 0..1"):
         ForceGuidanceConfig(schedule="adaptive", adapt_giveback=-0.1)
     with pytest.raises(ValueError, match="needs schedule 'adaptive', not 'time'"):
         ForceGuidanceConfig(schedule="time", adapt_giveback=0.2)

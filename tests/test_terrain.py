@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from ftsr_bench import terrain as T
-from ftsr_bench.terrain import Terrain
+from backends import terrain as T
+from backends.terrain import Terrain
 
 
 def _tile_centre(t, ttype, level):

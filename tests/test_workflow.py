@@ -559,15 +559,16 @@ def test_config_json_records_how_the_run_was_made_and_each_resume(tmp_path):
     from ftsr_bench.cli import main
     warm = "checkpoints/walk_pretrain_wheeled_biped.pt"
     flags = ["train", "--method", "ftsr", "--num-envs", "8", "--no-progress", "--out", str(tmp_path),
-             "--learning-rate", "1e-4", "--seed", "3"]
-    assert main([*flags, "--iterations", "1", "--init-from", warm, "--reset-std", "0.3,0.9,0.3,0.3,0.9,0.3,0.3,0.3",
-                 "--eval-every", "1", "--eval-episodes", "4"]) == 0
+             "--set", "ppo.learning_rate=1e-4", "--seed", "3"]
+    assert main([*flags, "--iterations", "1", "--init-from", warm, "--set",
+                 "run.reset_std=[0.3, 0.9, 0.3, 0.3, 0.9, 0.3, 0.3, 0.3]", "--eval-every", "1",
+                 "--set", "run.eval_episodes=4"]) == 0
     config = json.loads((tmp_path / "config.json").read_text())
     run = config["run"]
     assert run["init_from"] == warm and run["init_from_sha256"] == hashlib.sha256(open(warm, "rb").read()).hexdigest()
     assert run["reset_std"] == [0.3, 0.9, 0.3, 0.3, 0.9, 0.3, 0.3, 0.3] and run["iterations"] == 1 and run["seed"] == 3
     assert (run["eval_every"], run["eval_episodes"], run["eval_terrain"]) == (1, 4, "flat")
-    assert run["cli"]["num_envs"] == 8 and run["cli"]["learning_rate"] == 1e-4 and run["cli"]["init_from"] == warm
+    assert run["cli"]["num_envs"] == 8 and "ppo.learning_rate=1e-4" in run["cli"]["sets"] and run["cli"]["init_from"] == warm
     assert config["resumes"] == [] and config["task"]["seed"] == 3 and config["ppo"]["learning_rate"] == 1e-4
     assert main([*flags, "--iterations", "2", "--resume"]) == 0
     after = json.loads((tmp_path / "config.json").read_text())
@@ -578,46 +579,40 @@ def test_config_json_records_how_the_run_was_made_and_each_resume(tmp_path):
 
 
 def test_num_steps_sets_the_rollout_length(tmp_path):
-    """--num-steps: each iteration collects num_envs x num_steps env steps (progress.csv's
+    """ppo.num_steps: each iteration collects num_envs x num_steps env steps (progress.csv's
     total_steps), not the default 24 per env."""
     import csv
     from ftsr_bench.cli import main
-    assert main(["train", "--method", "no_force", "--num-envs", "4", "--num-steps", "7", "--iterations", "2",
+    assert main(["train", "--method", "no_force", "--num-envs", "4", "--set", "ppo.num_steps=7", "--iterations", "2",
                  "--no-progress", "--out", str(tmp_path)]) == 0
     rows = list(csv.DictReader(open(tmp_path / "progress.csv")))
     assert [int(float(r["total_steps"])) for r in rows] == [28, 56]
 
 
-def _fork_script():
-    import importlib.util
-    spec = importlib.util.spec_from_file_location("fork_run", Path(__file__).resolve().parent.parent / "scripts" / "fork_run.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def test_fork_run_branches_a_run_that_resumes_as_the_unforked_one_until_the_change_acts(tmp_path):
-    """scripts/fork_run.py: a kept checkpoint, copied with a setting changed (here a split level
+def test_fork_branches_a_run_that_resumes_as_the_unforked_one_until_the_change_acts(tmp_path):
+    """`ftsr-bench fork`: a kept checkpoint, copied with a setting changed (here a split level
     the help never reaches in two iterations) into a new folder with the run's logs, resumes
     there as the unforked run goes on: the same losses and statistics, to the digit. The fork's
-    config.json says what it branched from; bad changes are refused with the field named."""
+    config.json says what it branched from; bad changes are refused with the key named."""
     import csv
     from ftsr_bench import checkpoint
     from ftsr_bench.cli import main
-    fork = _fork_script()
+    from ftsr_bench.fork import fork
+    from ftsr_bench.recipe import RecipeError
     a, b = tmp_path / "a", tmp_path / "b"
-    flags = ["train", "--method", "ftsr", "--num-envs", "8", "--no-progress", "--force-schedule", "adaptive",
-             "--adapt-statistic", "episode_success", "--seed", "5"]
+    flags = ["train", "--method", "ftsr", "--num-envs", "8", "--no-progress", "--set", "task.force.schedule=adaptive",
+             "--set", "task.force.adapt_statistic=episode_success", "--seed", "5"]
     assert main([*flags, "--iterations", "1", "--out", str(a)]) == 0
     probe = tmp_path / "probe"
-    fork.main([str(a / "checkpoint_last.pt"), str(probe), "assist_split_below=0.05", "ppo.entropy_coef=0.01"])
+    assert main(["fork", "--checkpoint", str(a / "checkpoint_last.pt"), "--set", "task.assist_split_below=0.05",
+                 "--set", "ppo.entropy_coef=0.01", "--out", str(probe)]) == 0
     d, task_cfg, ppo_cfg = checkpoint.load(probe / "checkpoint_last.pt")
     assert task_cfg.assist_split_below == 0.05 and ppo_cfg.entropy_coef == 0.01
     record = json.loads((probe / "config.json").read_text())["fork"]
     assert record["from"] == str(a / "checkpoint_last.pt") and record["iteration"] == 1
-    assert record["task"] == {"assist_split_below": 0.05} and record["ppo"] == {"entropy_coef": 0.01}
+    assert record["changes"] == {"task.assist_split_below": 0.05, "ppo.entropy_coef": 0.01}
     # the entropy change acts at once; for the identity the fork changes only the split level
-    fork.main([str(a / "checkpoint_last.pt"), str(b), "assist_split_below=0.05"])
+    fork(a / "checkpoint_last.pt", b, ["task.assist_split_below=0.05"])
     for out in (a, b):
         assert main([*flags, "--iterations", "2", "--resume", "--out", str(out)]) == 0
     ra, rb = (list(csv.DictReader(open(out / "progress.csv"))) for out in (a, b))
@@ -628,16 +623,16 @@ def test_fork_run_branches_a_run_that_resumes_as_the_unforked_one_until_the_chan
         [(k, ra[1][k], rb[1][k]) for k in same if rb[1][k] != ra[1][k]]
     assert float(rb[1]["force_scale/front"]) == float(ra[1]["force/scale"]) > 0.05   # not split
     assert "fork" in json.loads((b / "config.json").read_text())   # kept by the resume
-    for bad, says in ((["no_such_field=1"], "no field 'no_such_field'"),
-                      (["assist_split_below"], "is not FIELD=VALUE"),
-                      (["assist_split_below=2"], "assist_split_below 2 is not valid"),
-                      (["seed=x"], "is not JSON")):
-        with pytest.raises(fork.ForkError, match=says):
-            fork.main([str(a / "checkpoint_last.pt"), str(tmp_path / "c"), *bad])
+    for bad, says in ((["task.no_such_field=1"], "unknown setting 'task.no_such_field'"),
+                      (["task.assist_split_below"], "is not KEY=VALUE"),
+                      (["task.assist_split_below=2"], "assist_split_below 2.0 is not valid"),
+                      (["run.seed=4"], "is the run's, not the checkpoint's")):
+        with pytest.raises(RecipeError, match=says):
+            fork(a / "checkpoint_last.pt", tmp_path / "c", bad)
     assert not (tmp_path / "c").exists() and not (tmp_path / "c.fork-tmp").exists()   # nothing written
-    with pytest.raises(fork.ForkError, match="exists; valid: a path that does not exist yet"):
-        fork.main([str(a / "checkpoint_last.pt"), str(b), "assist_split_below=0.05"])
+    with pytest.raises(RecipeError, match="exists; valid: a path that does not exist yet"):
+        fork(a / "checkpoint_last.pt", b, ["task.assist_split_below=0.05"])
     # from the shell: one line on stderr, exit code 2
-    r = subprocess.run([sys.executable, "scripts/fork_run.py", str(a / "checkpoint_last.pt"), str(tmp_path / "c"),
-                        "no_such_field=1"], capture_output=True, text=True, cwd=Path(__file__).resolve().parent.parent)
-    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0 and "no field 'no_such_field'" in r.stderr
+    r = subprocess.run([sys.executable, "-m", "ftsr_bench.cli", "fork", "--checkpoint", str(a / "checkpoint_last.pt"),
+                        "--set", "task.no_such_field=1", "--out", str(tmp_path / "c")], capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0 and "unknown setting" in r.stderr

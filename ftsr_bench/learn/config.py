@@ -132,6 +132,13 @@ class PPOConfig:
         check(self.desired_kl_unassisted is None or self.desired_kl_unassisted > 0, "desired_kl_unassisted",
               self.desired_kl_unassisted, "None or > 0")
         check(self.critic_warmup >= 0, "critic_warmup", self.critic_warmup, ">= 0 (0 = off)")
+        check(self.entropy_coef >= 0, "entropy_coef", self.entropy_coef, ">= 0")
+        check(self.student_epochs >= 0, "student_epochs", self.student_epochs, ">= 0")
+        check(self.clip > 0 and self.value_coef >= 0 and self.max_grad_norm > 0, "clip/value_coef/max_grad_norm",
+              (self.clip, self.value_coef, self.max_grad_norm), "clip > 0, value_coef >= 0, max_grad_norm > 0")
+        check(self.latent_dim >= 1, "latent_dim", self.latent_dim, ">= 1")
+        check(0 < self.lr_min <= self.lr_max and self.student_lr > 0, "lr_min/lr_max/student_lr",
+              (self.lr_min, self.lr_max, self.student_lr), "0 < lr_min <= lr_max, student_lr > 0")
         check(self.init_std > 0 and self.min_std > 0, "init_std/min_std", (self.init_std, self.min_std), "> 0")
         check(self.max_std is None or self.max_std >= self.min_std, "max_std", self.max_std,
               f"None or >= min_std ({self.min_std})")

@@ -1,5 +1,5 @@
 """FTSR: PPO with one cost critic per constraint (C1 force, C2 torque) and the mixed
-advantage (DESIGN.md "Learners"):
+advantage (docs/architecture.md, "Learners"):
 
     A_bar = std(A_r) - sum_i beta_i (J_i + std(A_Ci) / (1 - gamma))
 
