@@ -82,9 +82,8 @@ def check_reset_args(n, spec, env_ids, base_pos, base_quat, joint_pos, base_lin_
     return (ids, *out)
 
 
-def check_step_args(n, spec, joint_targets, wheel_velocity_targets, wrench, lift=None):
-    """Validated float64 arrays of `step`'s arguments. lift (N,) or None: the fraction of every
-    robot body's weight that an upward force at its CoM cancels (gravity reduced per env)."""
+def check_step_args(n, spec, joint_targets, wheel_velocity_targets, wrench):
+    """Validated float64 arrays of `step`'s arguments."""
     j, w = spec.num_joints, len(spec.wheel_joints)
     jt = np.asarray(joint_targets, dtype=np.float64)
     wv = np.asarray(wheel_velocity_targets, dtype=np.float64)
@@ -101,13 +100,7 @@ def check_step_args(n, spec, joint_targets, wheel_velocity_targets, wrench, lift
         if not (np.isfinite(f).all() and np.isfinite(t).all()):
             raise ValueError("wrench arrays are not finite; valid: finite forces (N) and torques (N m)")
         wrench = (f, t)
-    if lift is not None:
-        lift = np.asarray(lift, dtype=np.float64)
-        if lift.shape != (n,):
-            raise ValueError(f"lift shape {lift.shape}, expected {(n,)}")
-        if not np.all((lift >= 0) & (lift <= 1)):
-            raise ValueError(f"lift fractions must be in [0, 1], got {lift.min()} .. {lift.max()}")
-    return jt, wv, wrench, lift
+    return jt, wv, wrench
 
 
 def restitution_to_dampratio(e):

@@ -3,8 +3,7 @@ simulation per environment, all cores as threads.
 
 Each policy step runs `substeps` physics steps one at a time so that the shared actuation
 function (backends/actuation.py) computes torques at physics rate from the current state;
-the base wrench is written to `xfrc_applied` (world frame, at the base CoM) every substep, and
-a lift (reduced gravity) as an upward force f m_b g at every robot body's CoM.
+the base wrench is written to `xfrc_applied` (world frame, at the base CoM) every substep.
 Motor actuators take the torque as ctrl (gear 1, no ctrl clipping: the motor model clips).
 """
 from __future__ import annotations
@@ -122,7 +121,6 @@ class MujocoBackend:
         self.foot_ids = np.array([m.body(b).id for b in robot_spec.foot_links])
         self.trunk_ids = np.array([m.body(b).id for b in robot_spec.trunk_links])
         self.robot_bodies = slice(1, m.nbody)     # every body but the world (which holds the terrain)
-        self.gravity = float(-m.opt.gravity[2])
         self.robot_geoms = np.flatnonzero(m.geom_contype == ROBOT_CONTYPE)
         b = self.batch
         self.qpos, self.qvel = b.bind("qpos"), b.bind("qvel")
@@ -159,18 +157,12 @@ class MujocoBackend:
         self.failed[ids] = False
         self.batch.forward(ids)
 
-    def step(self, joint_targets, wheel_velocity_targets, wrench=None, substeps=4, lift=None):
-        """lift (N,) or None: fraction of each robot body's weight cancelled by an upward force
-        at its CoM (xfrc_applied acts at the CoM), i.e. gravity (1 - lift) g for that env."""
+    def step(self, joint_targets, wheel_velocity_targets, wrench=None, substeps=4):
         n = self.num_envs
-        jt, wv, wrench, lift = check_step_args(n, self.spec, joint_targets, wheel_velocity_targets, wrench, lift)
+        jt, wv, wrench = check_step_args(n, self.spec, joint_targets, wheel_velocity_targets, wrench)
         a = self.act
         a.set_targets(jt, wv)
         self.xfrc[:, self.robot_bodies] = 0.0
-        if lift is not None:
-            masses = self.batch.expanded("body_mass")   # per env once the base mass is randomized
-            masses = self.model.body_mass if masses is None else np.asarray(masses)
-            self.xfrc[:, self.robot_bodies, 2] = lift[:, None] * masses[..., self.robot_bodies] * self.gravity
         if wrench is not None:
             self.xfrc[:, self.base_id, 0:3] += wrench[0]
             self.xfrc[:, self.base_id, 3:6] += wrench[1]

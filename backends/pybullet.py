@@ -51,7 +51,7 @@ TILE_MARGIN = 1.0  # m of heightfield loaded around each env's tile
 SLOT_GAP = 2.0     # m of void between neighbouring robots' ground patches
 # collision filter: robots (group ROBOT) collide with the ground (group GROUND) only
 GROUND_GROUP, ROBOT_GROUP = 1, 2
-GRAVITY = 9.81     # m/s^2, the worlds' gravity (the lift's weights use it too)
+GRAVITY = 9.81     # m/s^2, the worlds' gravity
 # robots per PyBullet world; a worker steps its worlds one after another, each through all its
 # substeps. Measured (backend step + state per env, 256 / 1,024 envs on 2 cores): 57 / 65 us at 16
 # a world, 59 / 66 us at 32, 64 / 73 us at 64
@@ -236,8 +236,6 @@ class _Robot:
             c.changeDynamics(r, l, lateralFriction=1.0, restitution=0.0)
             c.setCollisionFilterGroupMask(r, l, ROBOT_GROUP, GROUND_GROUP)
         self.base_mass0 = c.getDynamicsInfo(r, -1)[0]
-        # the lift's per-link weights (base first; its entry follows the randomized base mass)
-        self.link_weights = [c.getDynamicsInfo(r, l)[0] * GRAVITY for l in self.all_links]
         self.com_local = np.array(c.getDynamicsInfo(r, -1)[3])  # base inertial frame in link frame
         self.total_mass = sum(c.getDynamicsInfo(r, l)[0] for l in self.all_links)
         # the hot path calls the module functions with physicsClientId directly: the
@@ -251,8 +249,6 @@ class _Robot:
         self._base = functools.partial(pb.getBasePositionAndOrientation, r, physicsClientId=cid)
         self._force = functools.partial(pb.applyExternalForce, r, -1, physicsClientId=cid)
         self._torque = functools.partial(pb.applyExternalTorque, r, -1, physicsClientId=cid)
-        self._link_force = functools.partial(pb.applyExternalForce, r, physicsClientId=cid)
-        self._link_coms = functools.partial(pb.getLinkStates, r, self.all_links[1:], physicsClientId=cid)
 
     # link frame <-> inertial frame
     def reset(self, pos, quat, qj, lin=None, ang_body=None, qdj=None):
@@ -273,16 +269,6 @@ class _Robot:
         com, _ = self._base()
         self._force(force, com, self.pb.WORLD_FRAME)
         self._torque(torque, self.pb.WORLD_FRAME)
-
-    def lift(self, fraction):
-        """An upward force of `fraction` x its weight at every link's CoM (gravity reduced),
-        world frame; re-applied on every substep like the wrench."""
-        com, _ = self._base()
-        wf = self.pb.WORLD_FRAME
-        self._force((0.0, 0.0, fraction * self.link_weights[0]), com, wf)
-        for l, w, ls in zip(self.all_links[1:], self.link_weights[1:], self._link_coms()):
-            if w > 0:
-                self._link_force(l, (0.0, 0.0, fraction * w), ls[0], wf)   # ls[0]: the link's CoM
 
     def raw_state(self):
         """This robot's engine read-out as plain Python values (no numpy: ~10 tiny-array calls
@@ -319,7 +305,6 @@ class _Robot:
                 c.changeDynamics(r, l, **kw)
         if "base_mass_offset" in p:
             c.changeDynamics(r, -1, mass=float(self.base_mass0 + p["base_mass_offset"]))
-            self.link_weights[0] = float(self.base_mass0 + p["base_mass_offset"]) * GRAVITY
 
     def describe(self):
         c, r = self.c, self.robot
@@ -390,9 +375,8 @@ def _worker(conn, spec, patches, offsets, tiles, per_world):
             return
         try:
             if cmd == "step":
-                jt, wv, wrench, substeps, lift = arg
+                jt, wv, wrench, substeps = arg
                 act.set_targets(jt, wv)
-                lifted = [] if lift is None else [(i, f) for i, f in enumerate(lift.tolist()) if f > 0]
                 if wrench is None:
                     has, wf, wt = [False] * n, None, None
                 else:
@@ -400,7 +384,6 @@ def _worker(conn, spec, patches, offsets, tiles, per_world):
                     wf, wt = wrench[0].tolist(), wrench[1].tolist()
                 if joints is None:
                     joints = read_joints()
-                lift_of = dict(lifted)
                 # world-major: every substep of one world, then the next, so that a world's data
                 # stays in the CPU cache for its four substeps (substep-major, all worlds in turn,
                 # cost 30 % more per robot once a worker's worlds outgrew the L3 cache)
@@ -414,8 +397,6 @@ def _worker(conn, spec, patches, offsets, tiles, per_world):
                             set_tau[i](forces=t)
                             if has[i]:   # a zero wrench needs no calls
                                 robots[i].push(wf[i], wt[i])
-                            if lift_of and i in lift_of:
-                                robots[i].lift(lift_of[i])
                         step()
                         q = _joint_array([get() for get in get_js[rows]])
                     joints[rows] = q
@@ -650,13 +631,10 @@ class PybulletBackend:
             msgs.append(("reset", items))
         self._call(msgs)
 
-    def step(self, joint_targets, wheel_velocity_targets, wrench=None, substeps=4, lift=None):
-        """lift (N,) or None: fraction of each link's weight cancelled by an upward force at its
-        CoM, i.e. gravity (1 - lift) g for that env (as the MuJoCo backend)."""
-        jt, wv, wrench, lift = check_step_args(self.num_envs, self.spec, joint_targets, wheel_velocity_targets,
-                                               wrench, lift)
+    def step(self, joint_targets, wheel_velocity_targets, wrench=None, substeps=4):
+        jt, wv, wrench = check_step_args(self.num_envs, self.spec, joint_targets, wheel_velocity_targets, wrench)
         msgs = [("step", (jt[ids], wv[ids], None if wrench is None else (wrench[0][ids], wrench[1][ids]),
-                          substeps, None if lift is None else lift[ids])) for ids in self.split]
+                          substeps)) for ids in self.split]
         self._call(msgs)
 
     def state(self) -> RobotState:

@@ -58,6 +58,11 @@ def _plain(x):
 def _tuples(d, cls):
     """Rebuild a frozen dataclass from plain values (lists back to tuples)."""
     kw = {}
+    if cls is TaskConfig:   # settings since removed: read where they were off, refused where on
+        from .recipe import drop_removed
+        d = drop_removed(d, "task.", "checkpoint")
+        if isinstance(d.get("force"), dict):
+            d = {**d, "force": drop_removed(d["force"], "task.force.", "checkpoint")}
     for f in dataclasses.fields(cls):
         if f.name not in d:
             continue
@@ -160,5 +165,5 @@ def load(path):
         task_cfg = _tuples(d["task_config"], TaskConfig)
         ppo_cfg = _tuples(d["ppo_config"], PPOConfig)
     except (KeyError, TypeError, ValueError) as e:
-        raise CheckpointError(f"checkpoint {str(path)!r} has an invalid configuration: {e}") from None
+        raise CheckpointError(f"checkpoint {str(path)!r} has an invalid configuration: {str(e).splitlines()[0]}") from None
     return d, task_cfg, ppo_cfg

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import sys
@@ -140,12 +139,10 @@ def build_parser():
     from backends import BACKENDS
     from robots import ROBOTS
 
-    from .config import ASSIST_OBSERVERS, EPISODE_SUCCESS_RULES, FRICTION_COMBINE, POSES, RESTITUTION_COMBINE, TaskConfig
-    from .evaluate import EVAL_FRICTION_COMBINE, EVAL_RESTITUTION_COMBINE
-    from .force import ADAPT_STATISTICS, ASSIST_FORMS, FORCE_SCHEDULES, WITHDRAW_MODES
-    from .learn.config import IMITATION_POSE_DRAWS, NETWORK_PRESETS, SYMMETRIES, UPDATE_PRECISIONS
-    from .rise_starts import RISE_START_DRAWS
     from backends.terrain import TERRAIN_NAMES
+
+    from .config import FRICTION_COMBINE, POSES, RESTITUTION_COMBINE, TaskConfig
+    from .evaluate import EVAL_FRICTION_COMBINE, EVAL_RESTITUTION_COMBINE
     import baselines
 
     p = Parser(prog="ftsr-bench", description="Fall-recovery benchmark: FTSR and compared methods "

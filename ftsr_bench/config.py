@@ -108,16 +108,16 @@ class TaskConfig:
     # (StageSchedule); None = the robot's (RobotSpec.stage_heights). Why: the wheeled biped's
     # h2 = 0.60 m lies below its 0.65 m success height, and stage 1's height kernel is wide there
     # (0.99 of its top at 0.56 m), so stands settled below the success height and stage 2 never
-    # came (docs/sixty_minute_attempts.md, 25th session)
+    # came (docs/notebook/sixty_minute_attempts.md, 25th session)
     stage_heights: tuple[float, float, float] | None = training_only(None)
     # Table II rows replaced: (term, w0, w1, w2), w_p the term's weight in stage p, None = off
     # in that stage. Why: stage 1 (r^s) has no wheel_force term, and every run that started in
     # stage 1 learned the rises from the back and the sides but never the one from the front,
-    # which every stage-0 run (wheel_force 4.0) learned first (docs/sixty_minute_attempts.md)
+    # which every stage-0 run (wheel_force 4.0) learned first (docs/notebook/sixty_minute_attempts.md)
     reward_weights: tuple[tuple[str, float | None, float | None, float | None], ...] = training_only(())
     # (term, poses): the term counts only in episodes that started from one of these fallen
     # poses (0 elsewhere). Why: stage 0's pull off the ground in stage 1 brought back the front
-    # pose's assisted success and cost the back's (docs/sixty_minute_attempts.md)
+    # pose's assisted success and cost the back's (docs/notebook/sixty_minute_attempts.md)
     reward_poses: tuple[tuple[str, tuple[str, ...]], ...] = training_only(())
     pose_curriculum: bool = training_only(False)        # training: sample the poses the policy still fails more often
     assist_dropout: float = training_only(0.0)          # training: fraction of episodes without any assistance
@@ -154,17 +154,11 @@ class TaskConfig:
     # training's own rises; flat ground only (states are stored relative to the spawn point)
     rise_starts: float = training_only(0.0)
     rise_start_capacity: int = training_only(5000)
-    # how a rise start's state is drawn: "uniform" over the bank, "frontier" (a reverse
-    # curriculum: start heights the policy gets up from about half the time drawn most) or
-    # "stratified" (every start-height bin alike; rise_starts.py)
+    # how a rise start's state is drawn: "uniform" over the bank or "frontier" (a reverse
+    # curriculum: start heights the policy gets up from about half the time drawn most)
     rise_start_draw: str = training_only("uniform")
     # each committed rise also enters the bank as its mirror image (y -> -y, pose left <-> right)
     rise_start_mirror: bool = training_only(False)
-    # which rises enter the bank: those of the episodes in this lowest-help share of the assist
-    # spread (v >= 1 - share, i.e. s_ep <= s - (1 - share) spread) and of unassisted episodes;
-    # 1 = every rise (needs assist_spread > 0 when below 1). An experiment whose premise was
-    # measured not to hold (rise_starts.py's docstring has the figures)
-    rise_start_help_share: float = training_only(1.0)
     # when a finished training episode counts as a success, for every training-side episode
     # statistic (the episode_success band, the pose curriculum, the rise starts' outcomes, the
     # logged assisted/unassisted success): "end_height" = base above h_succ at the episode's end;
@@ -255,10 +249,6 @@ class TaskConfig:
             bad("rise_starts", self.rise_starts, "0..1")
         if self.rise_starts > 0 and self.terrain != "flat":
             bad("terrain", self.terrain, "flat (rise_starts > 0 stores states relative to a flat spawn point)")
-        if not 0.0 < self.rise_start_help_share <= 1.0:
-            bad("rise_start_help_share", self.rise_start_help_share, "0 < share <= 1")
-        if self.rise_starts > 0 and self.rise_start_help_share < 1.0 and self.assist_spread <= 0:
-            bad("rise_start_help_share", self.rise_start_help_share, "1, or below 1 with assist_spread > 0")
         if self.rise_start_draw not in RISE_START_DRAWS:
             bad("rise_start_draw", self.rise_start_draw, ", ".join(RISE_START_DRAWS))
         if self.episode_success not in EPISODE_SUCCESS_RULES:

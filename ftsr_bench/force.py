@@ -13,18 +13,9 @@ exactly upside down uses the body y axis as rotation axis.
 
 Costs per step (the constrained-RL signals): C1 = |F| / F_max, C2 = |T| / T_max.
 
-Variant (`ForceGuidanceConfig.form = "lift"`, an experiment): reduced gravity instead of the base
-wrench. Every robot body gets an upward force s L m_b g at its CoM (L = `lift_max`), so the robot
-moves as under gravity (1 - s L) g: no height gate, no righting torque, nothing that hoists the
-trunk alone. Aimed at Eq. 4's failure mode (a policy hangs its trunk on the lift, which no
-unassisted rise can do); measured, it is not an easier version of this rise: with it no
-training episode got up, and the shipped policy gets up less the lighter it is
-(docs/sixty_minute_attempts.md). For the observation and C1 the help is reported as its total,
-F = s L m g e_z at the base (T = 0).
-
-Variant (`ForceGuidanceConfig.withdraw = "height"`, an experiment): s moves the reach instead of
-the size, F = k(h; h_floor + s (h_cmd - h_floor)) F_max e_z (and T alike), so the top of the rise
-is the first part left to the policy.
+Removed after they were measured not to help (docs/notebook/removed.md): the "lift" form of the
+help (reduced gravity), withdrawal by height (s moving h_cmd instead of the size), and the stall
+step of the adaptive schedule.
 """
 from __future__ import annotations
 
@@ -35,8 +26,6 @@ import numpy as np
 from .rotations import body_y_axis, body_z_axis
 
 FORCE_SCHEDULES = ("time", "adaptive")
-WITHDRAW_MODES = ("scale", "height")
-ASSIST_FORMS = ("wrench", "lift")
 ADAPT_STATISTICS = ("frac_above_h2", "episode_success", "assisted_frac_above_h2")
 
 
@@ -60,32 +49,10 @@ class ForceGuidanceConfig:
     # "assisted_frac_above_h2" (the first, over the assisted episodes' env-steps only: with assist
     # dropout the unassisted envs, lying, would otherwise hold the statistic down)
     adapt_statistic: str = "frac_above_h2"
-    # what the time factor s withdraws: "scale" = the wrench's magnitude (Eq. 4 as written);
-    # "height" = the height the help reaches: Eq. 4 with s = 1 and h_cmd replaced by
-    # h_floor + s (h_cmd - h_floor), so the top of the rise is left to the policy first and
-    # the help shrinks towards the lying heights (at s = 0 nothing above h_floor is helped)
-    withdraw: str = "scale"
-    h_floor: float = 0.1        # m, below the base height of a lying robot
-    # the help's form: "wrench" = Eq. 4's base force and torque; "lift" = reduced gravity, the
-    # fraction s * lift_max of every body's weight cancelled at its CoM (see the module docstring)
-    form: str = "wrench"
-    lift_max: float = 0.8
-    # stall step (adaptive only; 0 = off): when the band has held s (statistic >= adapt_low)
-    # for `adapt_stall` updates without a new low, s <- s * `adapt_stall_factor`, the new s a
-    # ceiling the band cannot raise it above, and the learner starts a fresh optimizer: what the
-    # staged phases did by hand at their boundaries (README: --force-scale-start 0.45 -> 0.145
-    # -> 0.085 -> 0.07, a fresh optimizer each), where every one-command run's band held s at
-    # ~0.3. Measured on the --desired-kl 0.02 row (docs/sixty_minute_attempts.md): with the ceiling the
-    # assisted rise was lost after a step of x 0.5 or x 0.8
-    adapt_stall: int = 0
-    adapt_stall_factor: float = 0.5
-    # the stepped s as a ceiling (the band can lower s, not raise it above); False: the band may
-    # give the help back at its own pace (the step is then a probe of lower help)
-    adapt_stall_ceiling: bool = True
     # the most the band may give back (adaptive only; >= 1 = no limit): s is kept at or below
     # the lowest s it has reached plus this. Why: on seed 11 with stage 1's reward from the start
     # the policy rose unaided (58 % at 47 min), then began to lose it at s ~0.16, and the band's
-    # answer, help back up to 0.535, let it lean on the help again (docs/sixty_minute_attempts.md)
+    # answer, help back up to 0.535, let it lean on the help again (docs/notebook/sixty_minute_attempts.md)
     adapt_giveback: float = 1.0
 
     def __post_init__(self):
@@ -95,28 +62,11 @@ class ForceGuidanceConfig:
         if self.adapt_statistic not in ADAPT_STATISTICS:
             raise ValueError(f"ForceGuidanceConfig.adapt_statistic {self.adapt_statistic!r} is not valid; "
                              f"valid choices: {', '.join(ADAPT_STATISTICS)}")
-        if self.withdraw not in WITHDRAW_MODES:
-            raise ValueError(f"ForceGuidanceConfig.withdraw {self.withdraw!r} is not valid; "
-                             f"valid choices: {', '.join(WITHDRAW_MODES)}")
-        if self.form not in ASSIST_FORMS:
-            raise ValueError(f"ForceGuidanceConfig.form {self.form!r} is not valid; "
-                             f"valid choices: {', '.join(ASSIST_FORMS)}")
-        if not 0 < self.lift_max <= 1:
-            raise ValueError(f"ForceGuidanceConfig.lift_max = {self.lift_max} must be in (0, 1]")
-        if self.form == "lift" and self.withdraw != "scale":
-            raise ValueError(f"ForceGuidanceConfig.withdraw {self.withdraw!r} applies to Eq. 4's wrench; "
-                             f"form 'lift' takes withdraw 'scale'")
         if not 0 <= self.adapt_start <= 1:
             raise ValueError(f"ForceGuidanceConfig.adapt_start = {self.adapt_start} must be in [0, 1]")
         if not (0 < self.adapt_step <= 1 and 0 <= self.adapt_low <= self.adapt_high <= 1):
             raise ValueError(f"ForceGuidanceConfig adapt_step {self.adapt_step} must be in (0, 1] and "
                              f"0 <= adapt_low {self.adapt_low} <= adapt_high {self.adapt_high} <= 1")
-        if self.adapt_stall < 0 or not 0 < self.adapt_stall_factor < 1:
-            raise ValueError(f"ForceGuidanceConfig adapt_stall {self.adapt_stall} must be >= 0 (0 = off) and "
-                             f"adapt_stall_factor {self.adapt_stall_factor} in (0, 1)")
-        if self.adapt_stall and self.schedule != "adaptive":
-            raise ValueError(f"ForceGuidanceConfig.adapt_stall = {self.adapt_stall} needs schedule 'adaptive', "
-                             f"not {self.schedule!r}")
         if not 0 <= self.adapt_giveback <= 1:
             raise ValueError(f"ForceGuidanceConfig.adapt_giveback = {self.adapt_giveback} must be in 0..1 "
                              f"(0 = s never rises, 1 = no limit)")
@@ -161,21 +111,12 @@ class AdaptiveScale:
     faster than the policy adapted (docs/reference.md's prototype saw the same). This rule holds s
     where the policy still succeeds and lowers it only after it does.
 
-    With `cfg.adapt_stall` > 0 it also counts the updates since s last reached a new low on
-    which the smoothed statistic was at or above the band's low end (`since_low`: the band held
-    s; updates below it, the policy failing, do not count). At `adapt_stall` of them s is
-    multiplied by `adapt_stall_factor` (set to 0 below one `adapt_step`), that value becomes the
-    `ceiling` of s from then on (unless `cfg.adapt_stall_ceiling` is False), and `dropped` is
-    True for that update (the learner resets its optimizers on it).
-
     With `cfg.adapt_giveback` < 1, s is also kept at or below `lowest` (the lowest s set so
     far) + adapt_giveback: the band may give some help back, not all of it."""
 
     def __init__(self, cfg: ForceGuidanceConfig, smoothing: float = 0.3):
         self.cfg, self.smoothing = cfg, smoothing
         self.scale, self.ema = cfg.adapt_start, None
-        self.ceiling, self.low, self.since_low, self.stall_drops = 1.0, cfg.adapt_start, 0, 0
-        self.dropped = False
         self.lowest = cfg.adapt_start
 
     def update(self, statistic: float, weight: float = 1.0) -> float:
@@ -189,33 +130,15 @@ class AdaptiveScale:
         if self.ema > self.cfg.adapt_high:
             self.scale = max(0.0, self.scale - self.cfg.adapt_step)
         elif self.ema < self.cfg.adapt_low:
-            self.scale = min(self.ceiling, self.lowest + self.cfg.adapt_giveback, self.scale + self.cfg.adapt_step)
-        self.dropped = False
-        if self.cfg.adapt_stall:
-            if self.scale < self.low - 1e-9:
-                self.low, self.since_low = self.scale, 0
-            elif self.ema >= self.cfg.adapt_low:   # a stall is the band holding s, not the policy failing
-                self.since_low += 1
-            if self.since_low >= self.cfg.adapt_stall and self.scale > 0:
-                s = self.scale * self.cfg.adapt_stall_factor
-                self.scale = s if s >= self.cfg.adapt_step else 0.0
-                self.low = self.scale
-                if self.cfg.adapt_stall_ceiling:
-                    self.ceiling = self.scale
-                self.since_low, self.dropped = 0, True
-                self.stall_drops += 1
+            self.scale = min(1.0, self.lowest + self.cfg.adapt_giveback, self.scale + self.cfg.adapt_step)
         self.lowest = min(self.lowest, self.scale)
         return self.scale
 
     def state_dict(self):
-        return {"scale": self.scale, "ema": self.ema, "ceiling": self.ceiling, "low": self.low,
-                "since_low": self.since_low, "stall_drops": self.stall_drops, "lowest": self.lowest}
+        return {"scale": self.scale, "ema": self.ema, "lowest": self.lowest}
 
     def load_state_dict(self, d):
         self.scale, self.ema = float(d["scale"]), (None if d["ema"] is None else float(d["ema"]))
-        # checkpoints from before the stall step: no ceiling, the count starts at the saved s
-        self.ceiling, self.low = float(d.get("ceiling", 1.0)), float(d.get("low", self.scale))
-        self.since_low, self.stall_drops = int(d.get("since_low", 0)), int(d.get("stall_drops", 0))
         # checkpoints from before the give-back cap: the lowest s is not known, the saved s stands in
         self.lowest = float(d.get("lowest", self.scale))
 
@@ -233,20 +156,11 @@ def assist_wrench(height, h_cmd, quat, iteration, cfg: ForceGuidanceConfig, scal
     s = time_factor(iteration, cfg.t_tag) if scale is None else np.asarray(scale, dtype=np.float64)
     if np.ndim(s) not in (0, 1) or (np.ndim(s) == 1 and np.shape(s) != (n,)):
         raise ValueError(f"assist_wrench scale shape {np.shape(s)}; valid: a number or ({n},)")
-    if cfg.withdraw == "height":    # s lowers the height the help reaches, not its magnitude
-        h_cmd = cfg.h_floor + s * (h_cmd - cfg.h_floor)
-        s = 1.0
     gain = height_factor(height, h_cmd, cfg.mu) * s
     force = np.zeros((len(height), 3))
     force[:, 2] = gain * cfg.f_max
     torque = (gain * cfg.t_max)[:, None] * upright_rotation_vector(quat)
     return force, torque
-
-
-def lift_fraction(scale, cfg: ForceGuidanceConfig):
-    """form "lift": the fraction of each body's weight cancelled, s * lift_max, for each env's
-    time factor `scale` (N,) (the task's `episode_force_scale`: schedule, spread and dropout)."""
-    return np.asarray(scale, dtype=np.float64) * cfg.lift_max
 
 
 def assist_costs(force, torque, cfg: ForceGuidanceConfig):

@@ -97,6 +97,31 @@ EVERYDAY = {"iterations": "run.iterations", "seed": "run.seed", "num_envs": "tas
             "init_from": "run.init_from", "eval_every": "run.eval_every", "device": "ppo.device"}
 
 
+# settings removed after they were measured not to help (docs/notebook/removed.md): a recipe or
+# checkpoint that holds one at the value that meant "off" (ANY: any value, it only mattered when
+# the mechanism was on) reads as before; another value is refused, since its run cannot be redone
+ANY = object()
+REMOVED = {"task.force.form": "wrench", "task.force.lift_max": ANY, "task.force.withdraw": "scale",
+           "task.force.h_floor": ANY, "task.force.adapt_stall": 0, "task.force.adapt_stall_factor": ANY,
+           "task.force.adapt_stall_ceiling": ANY, "task.rise_start_help_share": 1.0}
+
+
+def drop_removed(values: dict, prefix: str = "", where: str = "recipe") -> dict:
+    """`values` (flat dotted keys, or one section's fields under `prefix`) without the removed
+    settings; RecipeError naming the first that is set to anything but its "off" value."""
+    out = {}
+    for k, v in values.items():
+        key = prefix + k
+        if key in REMOVED:
+            off = REMOVED[key]
+            if off is not ANY and v != off:
+                raise RecipeError(f"{where} sets {key} = {v!r}, a mechanism removed after it was measured not to "
+                                  f"help (docs/notebook/removed.md); valid: {off!r} or leaving it out")
+            continue
+        out[k] = v
+    return out
+
+
 @dataclass(frozen=True)
 class Recipe:
     method: str
@@ -246,6 +271,7 @@ def read_file(path) -> dict:
     # task.seed is run.seed (a config.json holds both)
     flat = {k: v for k, v in flatten(data).items()
             if k != "task.seed" and not any(k == r or k.startswith(r + ".") for r in RECORD_ONLY)}
+    flat = drop_removed(flat, where=f"recipe {str(path)!r}")
     if method is not None:
         flat["method"] = method
     return flat
@@ -343,6 +369,20 @@ def _overlay(obj, values: dict, prefix: str):
         raise RecipeError(message) from None
 
 
+def with_settings(task: TaskConfig, ppo: PPOConfig, settings: dict):
+    """(task, ppo) with `settings` ({dotted key: value} of task.* and ppo.* keys) applied and
+    validated, as --set would."""
+    keys = schema()
+    values = {}
+    for k, v in settings.items():
+        check_key(k, keys)
+        if not k.startswith(("task.", "ppo.")):
+            raise RecipeError(f"setting {k} is not a task or learner setting; valid: a task.* or ppo.* key")
+        values[k] = coerce(v, keys[k][0], k)
+    return (_overlay(task, {k: v for k, v in values.items() if k.startswith("task.")}, "task."),
+            _overlay(ppo, {k: v for k, v in values.items() if k.startswith("ppo.")}, "ppo."))
+
+
 # -- writing ---------------------------------------------------------------------------------
 def as_dict(recipe: Recipe) -> dict:
     """{"method": ..., "run": {...}, "task": {...}, "ppo": {...}} of plain values."""
@@ -396,17 +436,15 @@ def to_toml(recipe: Recipe, header: str = "") -> str:
 FORMER_OPTIONS = {
     "--t-tag": "task.force.t_tag", "--f-max-mg": "task.force.f_max (in N: 1.47 m g is 399.5 N on the wheeled biped)",
     "--force-schedule": "task.force.schedule", "--force-scale-start": "task.force.adapt_start",
-    "--adapt-band": "task.force.adapt_low and task.force.adapt_high", "--adapt-stall": "task.force.adapt_stall",
-    "--adapt-stall-factor": "task.force.adapt_stall_factor", "--adapt-stall-ceiling": "task.force.adapt_stall_ceiling",
-    "--no-adapt-stall-ceiling": "task.force.adapt_stall_ceiling=false", "--adapt-giveback": "task.force.adapt_giveback",
-    "--adapt-statistic": "task.force.adapt_statistic", "--force-withdraw": "task.force.withdraw",
-    "--assist-form": "task.force.form", "--lift-max": "task.force.lift_max",
+    "--adapt-band": "task.force.adapt_low and task.force.adapt_high", 
+    "--adapt-giveback": "task.force.adapt_giveback",
+    "--adapt-statistic": "task.force.adapt_statistic",
     "--pose-curriculum": "task.pose_curriculum=true", "--assist-dropout": "task.assist_dropout",
     "--assist-spread": "task.assist_spread", "--assist-per-pose": "task.assist_per_pose=true",
     "--assist-split-below": "task.assist_split_below", "--assist-motor-speed": "task.assist_motor_speed",
     "--assist-observed": "task.assist_observed", "--rise-starts": "task.rise_starts",
     "--rise-start-capacity": "task.rise_start_capacity", "--rise-start-draw": "task.rise_start_draw",
-    "--rise-start-mirror": "task.rise_start_mirror=true", "--rise-start-help-share": "task.rise_start_help_share",
+    "--rise-start-mirror": "task.rise_start_mirror=true",
     "--episode-success": "task.episode_success", "--stage-heights": "task.stage_heights=[H1, H2, H3]",
     "--reward-weight": 'task.reward_weights=[["TERM", W0, W1, W2], ...] ("none" for off)',
     "--reward-poses": 'task.reward_poses=[["TERM", ["POSE", ...]], ...]', "--initial-stage": "task.initial_stage",
@@ -427,9 +465,21 @@ FORMER_OPTIONS = {
 }
 
 
+# former options of the mechanisms removed (REMOVED)
+REMOVED_OPTIONS = {"--adapt-stall": "the stall step", "--adapt-stall-factor": "the stall step",
+                   "--adapt-stall-ceiling": "the stall step", "--no-adapt-stall-ceiling": "the stall step",
+                   "--force-withdraw": "withdrawal by height", "--assist-form": "the lift form of the help",
+                   "--lift-max": "the lift form of the help",
+                   "--rise-start-help-share": "banking only low-help rises"}
+
+
 def former_option_message(flag: str) -> str | None:
     """The one-line pointer for a former `train` option, or None if `flag` was never one."""
-    target = FORMER_OPTIONS.get(flag.split("=", 1)[0])
+    name = flag.split("=", 1)[0]
+    if name in REMOVED_OPTIONS:
+        return (f"option {name} was removed with {REMOVED_OPTIONS[name]}, measured not to help "
+                "(docs/notebook/removed.md)")
+    target = FORMER_OPTIONS.get(name)
     if target is None:
         return None
     key = target.split(" ", 1)[0]

@@ -20,22 +20,11 @@ How a state is drawn (`TaskConfig.rise_start_draw`):
   uniformly within it. Most draws go to the heights the policy gets up from about half the
   time; heights it always or never gets up from keep a small share. As the policy masters a
   height, the frontier moves down the rise toward lying.
-- "stratified": every start-height bin that holds states alike, a state uniformly within it.
-  The uniform draw follows the bank's own make-up, which differs by seed (seed 12's bank held
-  high, upright states and it failed the low, tilted part of the rise); stratified by height,
-  every part of the rise gets the same share of starts. Measured on seed 13: slower than the
-  uniform draw at every height (docs/sixty_minute_attempts.md), so an experiment.
-
 Every draw keeps the per-bin outcomes, so the logs show success by start height either way.
 
-Which rises are banked: every rise by default. With `TaskConfig.rise_start_help_share` q < 1
-only the rises of unassisted episodes and of the assisted episodes in the lowest-help share q of
-the assist spread (v >= 1 - q, s_ep <= s - (1 - q) spread) enter; the task decides, the bank
-takes what it is given. The hypothesis: a state part-way up a strongly lifted rise moves with
-momentum the lift gave it, which an unassisted start from it cannot keep. Measured on seed 13
-(docs/sixty_minute_attempts.md) it does not hold: the shipped policy gets up from 61 % of that
-run's bank, 71 % of its states below 0.2 m, and q = 0.5 learned the rise starts more slowly
-than q = 1. So an experiment, off by default.
+Every rise that first reaches the success height is banked. (Two variants were measured not to
+help and removed, docs/notebook/removed.md: a "stratified" draw, every height bin alike, and
+banking only the rises of the low-help share of the assist spread.)
 
 With `TaskConfig.rise_start_mirror` each committed rise also enters as its mirror image
 (`state_mirror`): a rise from the right side is a rise from the left, so a pose the policy
@@ -63,7 +52,7 @@ import numpy as np
 HEIGHT_BINS = 6          # start-height bins between 0 and the success height
 OUTCOME_DECAY = 0.98     # per rise-start episode of the bin: a memory of ~50 episodes
 FRONTIER_FLOOR = 0.05    # the weight a bin the policy always (or never) gets up from keeps
-RISE_START_DRAWS = ("uniform", "frontier", "stratified")
+RISE_START_DRAWS = ("uniform", "frontier")
 
 
 def state_dim(num_joints: int) -> int:
@@ -173,11 +162,8 @@ class RiseStateBank:
         else:
             bins = self.bins_of(self.bank[:n])
             count = np.bincount(bins, minlength=HEIGHT_BINS)
-            if self.draw_mode == "frontier":
-                p = self.bin_success()
-                w = np.where(count > 0, np.maximum(4.0 * p * (1.0 - p), FRONTIER_FLOOR), 0.0)
-            else:   # stratified
-                w = (count > 0).astype(np.float64)
+            p = self.bin_success()   # frontier
+            w = np.where(count > 0, np.maximum(4.0 * p * (1.0 - p), FRONTIER_FLOOR), 0.0)
             per_row = (w / np.maximum(count, 1))[bins]
             j = rng.choice(n, size=k, p=per_row / per_row.sum())
         rows = self.bank[j].copy()

@@ -22,9 +22,8 @@ Observation groups (wheeled biped sizes; J joints, L leg joints, F feet):
 | +4     | base quaternion (w, x, y, z)                    | 1      | -     |
 | +3     | base linear velocity, world                     | 1      | m/s   |
 | +3     | base angular velocity, body                     | 0.25   | rad/s |
-| +3     | applied assist force / F_max (form "lift": its  | 1      | -     |
-|        | total, s L m g e_z, nominal mass)               |        |       |
-| +3     | applied assist torque / T_max (0 for "lift")    | 1      | -     |
+| +3     | applied assist force / F_max                    | 1      | -     |
+| +3     | applied assist torque / T_max                   | 1      | -     |
 
 `s_t` critic state (191 = 187 + 1 + 3): base z minus the ground height at 17 x 11 points
 (x in [-0.8, 0.8], y in [-0.5, 0.5], 0.1 m, base-yaw frame; clipped to [-1, 1.5] m), base
@@ -52,16 +51,11 @@ Training-only options (`TaskConfig`; the evaluation protocol switches them all o
 | rise_starts      | fraction of resets from a state recorded part-way up an earlier rise,     |
 |                  | unassisted, actuated at once, outside the rise statistics (rise_starts.py)|
 | rise_start_mirror| each committed rise also enters the bank as its mirror image (y -> -y)   |
-| rise_start_help_share | q: only rises of unassisted episodes and of the lowest-help q of the |
-|                  | spread (v >= 1 - q) enter the bank                                       |
-| rise_start_draw  | "uniform" over the bank, "frontier": start heights got up from about     |
-|                  | half the time drawn most (a reverse curriculum), or "stratified": every  |
-|                  | start-height bin alike (rise_starts.py)                                  |
+| rise_start_draw  | "uniform" over the bank, or "frontier": start heights got up from about  |
+|                  | half the time drawn most (a reverse curriculum; rise_starts.py)          |
 | episode_success  | when a finished episode counts as a success for the training statistics: |
 |                  | "end_height" (base above h_succ at its end) or "rose_and_held" (the      |
 |                  | evaluation's rule: rose above h_succ, never below h_fall afterwards)     |
-| force.form       | "wrench" (Eq. 4 at the base) or "lift": reduced gravity, s lift_max of   |
-|                  | every body's weight cancelled at its CoM (force.py)                      |
 | initial_stage    | stage the reward schedule starts in (continuing a staged run)            |
 | stage_heights    | h1, h2, h3 (m) in place of the robot's: each stage's target and the 2/3  |
 |                  | rule's thresholds (StageSchedule)                                        |
@@ -81,7 +75,7 @@ import robots
 from backends.base import check_finite_rows
 
 from .config import GROUND_FRICTION, GROUND_RESTITUTION, MIRROR_POSES, POSES, TaskConfig
-from .force import AdaptiveScale, ForceCurriculum, assist_costs, assist_wrench, lift_fraction, time_factor
+from .force import AdaptiveScale, ForceCurriculum, assist_costs, assist_wrench, time_factor
 from .metrics import track_success
 from .rewards import TABLE_II, RewardInputs, RewardTable, StageSchedule
 from .rise_starts import RiseStateBank, pack, state_dim, state_mirror, unpack
@@ -200,7 +194,6 @@ class FallRecoveryTask:
         if cfg.single_stage is None:
             self.schedule.stage = cfg.initial_stage     # continuing a staged run from its weights
         self.curriculum = ForceCurriculum(cfg.curriculum) if cfg.assist == "curriculum" else None
-        self.assist_lift = cfg.assist == "guidance" and cfg.force.form == "lift"
         self.iteration = 0
         self.adaptive = AdaptiveScale(cfg.force) if cfg.force.schedule == "adaptive" else None
         # assist_per_pose: one AdaptiveScale per pose (POSES order); `adaptive` then stays unused
@@ -380,7 +373,7 @@ class FallRecoveryTask:
         if c.assist_motor_speed > 0:
             # motor headroom comes off with the force: the droop of the torque-speed line is what
             # turned a policy that rose from its back in 100 % of trials without it into 5 %
-            # (docs/sixty_minute_attempts.md, "Where the 60-minute bar comes from"); s_ep is fixed for the episode
+            # (docs/notebook/sixty_minute_attempts.md, "Where the 60-minute bar comes from"); s_ep is fixed for the episode
             params["velocity_limit_scale"] = 1.0 + c.assist_motor_speed * self.episode_force_scale(ids)
         if params:
             self.backend.randomize(ids, params)
@@ -420,10 +413,7 @@ class FallRecoveryTask:
         live = ok_state & ~self.rise_start & ~self._rise_reached & (self.t > self.unactuated_steps)
         up = np.flatnonzero(live & (self.height > sp.success_height))
         if len(up):
-            # rise_start_help_share: a strongly lifted rise is reached but not banked
-            q = self.cfg.rise_start_help_share
-            low_help = up[~self.assist_on[up] | (self.assist_offset[up] >= 1.0 - q)] if q < 1.0 else up
-            bank.commit(low_help, self.pose_idx[low_help], self._rise_mirror)
+            bank.commit(up, self.pose_idx[up], self._rise_mirror)
             self._rise_reached[up] = True
         rec = np.flatnonzero(live & (self.height <= sp.success_height)
                              & ((self.t - self.unactuated_steps) % RISE_RECORD_EVERY == 1))
@@ -522,13 +512,8 @@ class FallRecoveryTask:
             f, t = self.curriculum.wrench(self.proj_g[:, 2])
         else:
             h_cmd = self.schedule.heights[-1] if c.force_target == "final" else self.schedule.h_cmd
-            scale = self.episode_force_scale(np.arange(n))
-            if self.assist_lift:   # reduced gravity; reported as its total at the base
-                f, t = np.zeros((n, 3)), np.zeros((n, 3))
-                f[:, 2] = lift_fraction(scale, c.force) * self.weight
-            else:
-                f, t = assist_wrench(self.height, np.full(n, h_cmd), self.state.base_quat, self.iteration, c.force,
-                                     scale=scale)
+            f, t = assist_wrench(self.height, np.full(n, h_cmd), self.state.base_quat, self.iteration, c.force,
+                                 scale=self.episode_force_scale(np.arange(n)))
         off = (self.t < self.unactuated_steps) | ~self.assist_on
         f[off] = 0.0
         t[off] = 0.0
@@ -555,10 +540,7 @@ class FallRecoveryTask:
             targets = self.q0 + self.scale * a
         wheel_v = self.scale[self.wheel_idx] * a[:, self.wheel_idx]
         self.force, self.torque = self._assist()
-        if self.assist_lift:     # the help acts on every body, not as the base wrench
-            self.backend.step(targets, wheel_v, None, substeps=DECIMATION, lift=self.force[:, 2] / self.weight)
-        else:
-            self.backend.step(targets, wheel_v, (self.force, self.torque), substeps=DECIMATION)
+        self.backend.step(targets, wheel_v, (self.force, self.torque), substeps=DECIMATION)
         self.state = s = self.backend.state()
         self._refresh_derived()
         self.t += 1
@@ -720,9 +702,6 @@ class FallRecoveryTask:
         stats = {"frac_above_h1": s1 / cnt, "frac_above_h2": s2 / cnt, "mean_force": fsum / cnt}
         hs, hc = self._stats_helped   # NaN when no assisted env-step was actuated (the CSV keeps the column)
         stats["assisted_frac_above_h2"] = float(hs / hc) if hc > 0 else float("nan")
-        schedules = self.pose_adaptive or ([self.adaptive] if self.adaptive is not None else [])
-        for a in schedules:   # `dropped` reports this rollout's update only
-            a.dropped = False
         if self._stats[3] > 0:   # a rollout entirely inside the unactuated window says nothing
             self.schedule.update(stats["frac_above_h1"], stats["frac_above_h2"], stats["mean_force"])
             # the first episodes (all started lying at once, cut short by stagger_start) say
@@ -748,9 +727,6 @@ class FallRecoveryTask:
                 if (c.assist_split_below is not None
                         and self.adaptive.scale <= c.assist_split_below + 1e-9):
                     self._split_scale()
-        if c.force.adapt_stall and schedules:   # the stall step (ForceGuidanceConfig.adapt_stall)
-            stats["stall_dropped"] = any(a.dropped for a in schedules)
-            stats["stall_drops"] = sum(a.stall_drops for a in schedules)
         if ep_stats[0] > 0:
             stats["assisted_episode_success"] = float(ep_stats[1] / ep_stats[0])
         if self._ep_stats_off[0] > 0:   # the training policy's unassisted success (assist dropout)

@@ -8,7 +8,7 @@ import hashlib
 import json
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 
 import torch
@@ -32,114 +32,30 @@ def build(method, task_cfg: TaskConfig, ppo_cfg: PPOConfig, seed: int):
     return env, learner
 
 
-@dataclass(frozen=True)
-class TrainOptions:
-    """The knobs of `ftsr-bench train` beyond method, robot, backend, terrain, envs, iterations
-    and seed: one field per CLI flag of the same name. None = the method preset's value. Values
-    are validated where they land (ForceGuidanceConfig, TaskConfig, PPOConfig)."""
-    network: str = "cpu"                  # "cpu" ([256, 128, 64]) or "paper" ([512, 256, 128])
-    device: str = "cpu"
-    t_tag: int | None = None              # time schedule: assistance ends here (default 3/8 of the run)
-    f_max_mg: float = 1.47                # F_max of Eq. 4 in units of M g
-    force_schedule: str = "time"          # "time" (paper: s = 1 - it / t_tag) or "adaptive"
-    force_scale_start: float = 1.0        # adaptive: initial s
-    adapt_band: tuple[float, float] = (0.3, 0.5)
-    adapt_statistic: str = "frac_above_h2"
-    adapt_stall: int = 0                  # stall step after this many held updates without a new low of s (0 = off)
-    adapt_stall_factor: float = 0.5       # ... s <- s x this, and a ceiling (ForceGuidanceConfig.adapt_stall)
-    adapt_stall_ceiling: bool = True      # ... the stepped s as a ceiling on what the band may give back
-    adapt_giveback: float = 1.0           # s kept <= its lowest so far + this (ForceGuidanceConfig; 1 = no limit)
-    force_withdraw: str = "scale"         # what s withdraws: "scale" (Eq. 4) or "height" (ForceGuidanceConfig)
-    assist_form: str = "wrench"           # the help: Eq. 4's base "wrench" or a "lift" (reduced gravity)
-    lift_max: float = 0.8                 # ... the fraction of the weight the lift cancels at s = 1
-    initial_stage: int = 0
-    stage_heights: tuple[float, float, float] | None = None  # h1, h2, h3 (TaskConfig.stage_heights; None = the robot's)
-    reward_weights: tuple = ()            # (term, w0, w1, w2) rows in place of Table II's (TaskConfig.reward_weights)
-    reward_poses: tuple = ()              # (term, poses) rows: a term only in episodes from those poses (TaskConfig)
-    episode_s: float | None = None        # training episode length (the lying-idle limit stays 10 s)
-    pose_curriculum: bool = False
-    assist_dropout: float = 0.0
-    assist_spread: float = 0.0
-    assist_per_pose: bool = False         # one adaptive s per fallen pose (TaskConfig.assist_per_pose)
-    assist_split_below: float | None = None   # one s until it falls to this, then per pose (TaskConfig)
-    assist_motor_speed: float = 0.0       # K: assisted episodes' no-load motor speeds x (1 + K s_ep)
-    assist_observed: str = "teacher"      # who sees the assist wrench (TaskConfig.assist_observed)
-    rise_starts: float = 0.0              # fraction of resets from recorded rise states (TaskConfig.rise_starts)
-    rise_start_capacity: int = 5000       # states the rise bank keeps (TaskConfig.rise_start_capacity)
-    rise_start_draw: str = "uniform"      # how a rise start's state is drawn (TaskConfig.rise_start_draw)
-    rise_start_mirror: bool = False       # mirrored rises in the bank too (TaskConfig.rise_start_mirror)
-    rise_start_help_share: float = 1.0    # banked rises: the spread's lowest-help share (TaskConfig.rise_start_help_share)
-    episode_success: str = "end_height"   # training's episode success rule (TaskConfig.episode_success)
-    friction_combine: str = "average"     # DR contact friction rule (TaskConfig.friction_combine)
-    restitution_combine: str = "average"  # DR contact restitution rule (TaskConfig.restitution_combine)
-    update_precision: str = "float32"
-    compile_update: bool = False          # torch.compile the PPO minibatch losses
-    entropy_coef: float | None = None
-    learning_rate: float | None = None    # initial value; the adaptive-KL rule moves it
-    desired_kl: float | None = None       # the adaptive-KL rule's target (PPOConfig.desired_kl)
-    desired_kl_unassisted: float | None = None   # its target while the help is off (PPOConfig.desired_kl_unassisted)
-    max_std: float | None = None          # cap on the policy std (PPOConfig.max_std)
-    num_steps: int | None = None          # rollout steps per env per iteration (PPOConfig.num_steps)
-    ppo_epochs: int | None = None         # PPO passes over each rollout (PPOConfig.epochs)
-    student_epochs: int | None = None     # E_s regression passes after each update (PPOConfig.student_epochs)
-    critic_warmup: int = 0                # first iterations that fit the critics only (PPOConfig.critic_warmup)
-    symmetry: str = "none"                # "augment": the mirror loss and mirrored regressions (PPOConfig.symmetry)
-    symmetry_coef: float = 1.0            # weight of the mirror loss (PPOConfig.symmetry_coef)
-    self_imitation: float = 0.0           # c_I of the self-imitation loss (PPOConfig.imitation_coef; 0 = off)
-    self_imitation_max_scale: float = 0.0 # help level up to which an episode counts (PPOConfig.imitation_max_scale)
-    self_imitation_per_pose: bool = False # one replay FIFO per fallen pose (PPOConfig.imitation_per_pose)
-    self_imitation_pose_draw: str = "equal"  # how batches draw from them (PPOConfig.imitation_pose_draw)
-
-
-def configs_for(method, robot, backend, terrain, num_envs, iterations, seed,
-                options: TrainOptions | None = None, **fields):
-    """(TaskConfig, PPOConfig) of a method preset; `options` or TrainOptions(**fields) on top."""
-    import robots
-    o = options if options is not None else TrainOptions(**fields)
+def configs_for(method, robot, backend, terrain, num_envs, iterations, seed, settings: dict | None = None):
+    """(TaskConfig, PPOConfig) of a method preset at this robot, size and length, with `settings`
+    (dotted keys of the recipe schema, e.g. {"task.rise_starts": 0.3}) on top. What is derived
+    here: F_max ~1.47 m g (400 N on the 27.7 kg wheeled biped), the force curriculum's start at
+    0.6 m g, and the time schedule's t_tag at 3/8 of the iterations."""
     spec = robots.get(robot)
-    t_tag = o.t_tag or max(1, int(round(iterations * 3 / 8)))
-    # F_max ~1.47 m g (400 N on the 27.7 kg wheeled biped), mu = 8 / m
     mass = spec.total_mass or 35.0
-    force = ForceGuidanceConfig(f_max=round(o.f_max_mg * mass * 9.81, 1), mu=8.0, t_max=10.0, t_tag=t_tag,
-                                schedule=o.force_schedule, adapt_start=o.force_scale_start,
-                                adapt_low=o.adapt_band[0], adapt_high=o.adapt_band[1],
-                                adapt_statistic=o.adapt_statistic, withdraw=o.force_withdraw,
-                                form=o.assist_form, lift_max=o.lift_max,
-                                adapt_stall=o.adapt_stall, adapt_stall_factor=o.adapt_stall_factor,
-                                adapt_stall_ceiling=o.adapt_stall_ceiling, adapt_giveback=o.adapt_giveback)
+    force = ForceGuidanceConfig(f_max=round(1.47 * mass * 9.81, 1), mu=8.0, t_max=10.0,
+                                t_tag=max(1, int(round(iterations * 3 / 8))))
     from .force import ForceCurriculumConfig
     curriculum = ForceCurriculumConfig(f_start=round(0.6 * mass * 9.81, 1), success_height=spec.success_height)
     task_kw = dict(robot=robot, backend=backend, terrain=terrain, num_envs=num_envs, seed=seed,
-                   force=force, curriculum=curriculum, stagger_start=True,
-                   initial_stage=o.initial_stage, stage_heights=o.stage_heights, reward_weights=o.reward_weights,
-                   reward_poses=o.reward_poses, pose_curriculum=o.pose_curriculum,
-                   assist_dropout=o.assist_dropout, assist_spread=o.assist_spread,
-                   assist_per_pose=o.assist_per_pose, assist_split_below=o.assist_split_below,
-                   assist_motor_speed=o.assist_motor_speed, assist_observed=o.assist_observed,
-                   rise_starts=o.rise_starts, rise_start_capacity=o.rise_start_capacity,
-                   rise_start_draw=o.rise_start_draw, rise_start_mirror=o.rise_start_mirror,
-                   rise_start_help_share=o.rise_start_help_share,
-                   episode_success=o.episode_success,
-                   friction_combine=o.friction_combine, restitution_combine=o.restitution_combine)
-    if o.episode_s is not None:   # shorter episodes: more resets, i.e. more get-up attempts per step
-        # (the lying-idle limit stays 10 s: a 3 s limit ended slow rises as failures)
-        task_kw.update(episode_s=float(o.episode_s))
+                   force=force, curriculum=curriculum, stagger_start=True)
     task_kw.update({k[5:]: v for k, v in method.settings.items() if k.startswith("task.")})
     # exploration noise std 0.5 (x action scale 0.6 rad on the leg pitch joints): with 1.0 the
-    # PD-driven joint accelerations made Table II's dof_acc term the largest of all
-    # the CPU preset also shares one critic trunk between the reward and cost values
-    ppo_kw = dict(network=o.network, device=o.device, init_std=0.5, shared_critic=o.network == "cpu",
-                  update_precision=o.update_precision, compile_update=o.compile_update)
+    # PD-driven joint accelerations made Table II's dof_acc term the largest of all; the CPU
+    # preset shares one critic trunk between the reward and cost values
+    ppo_kw = dict(network="cpu", init_std=0.5, shared_critic=True)
     ppo_kw.update({k[4:]: v for k, v in method.settings.items() if k.startswith("ppo.")})
-    # the options that override the preset only where given (None: the preset's value)
-    overrides = {"entropy_coef": o.entropy_coef, "learning_rate": o.learning_rate, "desired_kl": o.desired_kl,
-                 "desired_kl_unassisted": o.desired_kl_unassisted, "max_std": o.max_std, "epochs": o.ppo_epochs,
-                 "student_epochs": o.student_epochs, "num_steps": o.num_steps}
-    ppo_kw.update({k: v for k, v in overrides.items() if v is not None})
-    ppo_kw.update(symmetry=o.symmetry, symmetry_coef=o.symmetry_coef, critic_warmup=o.critic_warmup)
-    ppo_kw.update(imitation_coef=o.self_imitation, imitation_max_scale=o.self_imitation_max_scale,
-                  imitation_per_pose=o.self_imitation_per_pose, imitation_pose_draw=o.self_imitation_pose_draw)
-    return TaskConfig(**task_kw), PPOConfig(**ppo_kw)
+    task, ppo = TaskConfig(**task_kw), PPOConfig(**ppo_kw)
+    if settings:
+        from .recipe import with_settings
+        task, ppo = with_settings(task, ppo, settings)
+    return task, ppo
 
 
 def check_device(device: str):

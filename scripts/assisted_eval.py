@@ -1,12 +1,11 @@
 """Success of a checkpoint under a fixed assist scale s (diagnostic for the force schedule;
 the evaluation protocol otherwise, flat MuJoCo, 128 episodes):
 python scripts/assisted_eval.py CHECKPOINT [s ...] [--teacher] [--no-droop] [--effort-scale F]
-    [--assist-form wrench|lift] [--lift-max L] [--t-max T]
+    [--t-max T]
 --no-droop: motors without the torque-speed line (full effort at any speed); --effort-scale F:
-every effort limit times F (what stronger motors would do with the same weights); --assist-form:
-the help's form at those levels (default: the checkpoint's; lift: s x --lift-max of every body's
-weight, i.e. gravity (1 - s L) g); --t-max T: Eq. 4's righting-torque gain (N m / rad, the
-checkpoint's 10 by default; 0 = the lift alone)."""
+every effort limit times F (what stronger motors would do with the same weights); --t-max T:
+Eq. 4's righting-torque gain (N m / rad, the checkpoint's 10 by default; 0 = the vertical force
+alone)."""
 import argparse
 import dataclasses
 import os
@@ -14,7 +13,6 @@ import os
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import robots
 from ftsr_bench.evaluate import evaluate, policy_from_checkpoint
-from ftsr_bench.force import ASSIST_FORMS
 
 p = argparse.ArgumentParser(prog="assisted_eval.py")
 p.add_argument("checkpoint")
@@ -22,15 +20,11 @@ p.add_argument("scales", nargs="*", type=float, default=[1.0, 0.6, 0.4, 0.2, 0.0
 p.add_argument("--teacher", action="store_true")
 p.add_argument("--no-droop", action="store_true")
 p.add_argument("--effort-scale", type=float, default=1.0)
-p.add_argument("--assist-form", choices=ASSIST_FORMS, default=None)
-p.add_argument("--lift-max", type=float, default=None)
 p.add_argument("--t-max", type=float, default=None)
 args = p.parse_args()
 ac, cfg, _, _ = policy_from_checkpoint(args.checkpoint)
-form = {k: v for k, v in (("form", args.assist_form), ("lift_max", args.lift_max), ("t_max", args.t_max))
-        if v is not None}
-if form:
-    cfg = dataclasses.replace(cfg, force=dataclasses.replace(cfg.force, **form))
+if args.t_max is not None:
+    cfg = dataclasses.replace(cfg, force=dataclasses.replace(cfg.force, t_max=args.t_max))
 spec = robots.get(cfg.robot)
 motors = {}
 if args.no_droop:
@@ -42,8 +36,6 @@ if args.effort_scale != 1.0:
     label += f" effort x{args.effort_scale:g}"
 if args.t_max is not None:
     label += f" t_max {cfg.force.t_max:g}"
-if cfg.force.form == "lift":
-    label += f" lift x{cfg.force.lift_max:g}"
 with robots.overridden(cfg.robot, **motors):
     for s in args.scales:
         r = evaluate(ac, cfg, "mujoco", "flat", 128, 123, num_envs=128, as_teacher=args.teacher, assist_scale=s)

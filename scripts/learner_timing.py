@@ -19,8 +19,9 @@ if quick:
 out = {}
 for n, net, prec, terrain, comp in cases:
     m = baselines.get("ftsr")
-    t, p = configs_for(m, "wheeled_biped", "mujoco", terrain, n, 100, 0, network=net, update_precision=prec,
-                       compile_update=comp)
+    t, p = configs_for(m, "wheeled_biped", "mujoco", terrain, n, 100, 0,
+                       {"ppo.network": net, "ppo.shared_critic": net == "cpu", "ppo.update_precision": prec,
+                        "ppo.compile_update": comp})
     env, learner = build(m, t, p, 0)
     first = learner.iterate()["time/update"]   # warm-up (the robots fall and settle; compilation)
     learner.iterate()

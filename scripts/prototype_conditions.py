@@ -11,7 +11,6 @@ Evaluate checkpoints on those conditions (deterministic student, 100 episodes pe
     python scripts/prototype_conditions.py eval [--keep-dr] [--keep-droop] [--poses P] CKPT...
 """
 import argparse
-import dataclasses
 import os
 import sys
 

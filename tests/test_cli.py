@@ -64,7 +64,7 @@ def cli_in_process(*args):
     (["train", "--set", "ppo.imitation_coef=1", "--set", "ppo.imitation_pose_draw=size", "--iterations", "1"],
      "imitation_pose_draw = 'size' is not valid; valid: 'equal' unless imitation_per_pose"),
     (["train", "--set", "task.force.adapt_stall=100", "--iterations", "1"],
-     "adapt_stall = 100 needs schedule 'adaptive', not 'time'"),
+     "unknown setting 'task.force.adapt_stall'"),
     (["train", "--set", "task.stage_heights=[0.4, 0.3, 0.75]"], "stage_heights"),
     (["train", "--set", "task.stage_heights=[0.4, 0.7]"],
      "setting task.stage_heights = [0.4, 0.7] is not valid; valid: a list of 3 (a number, a number, a number) or none"),

@@ -222,44 +222,6 @@ def test_both_backends_refuse_the_same_bad_resets(biped, name):
         be.close()
 
 
-@pytest.mark.parametrize("name", ["mujoco", "pybullet"])
-def test_lift_is_reduced_gravity(biped, name):
-    """`step(..., lift=f)` cancels the fraction f of every body's weight at its CoM: a robot held
-    in the air (PD-locked joints) falls at (1 - f) g and does not start to turn (no net torque
-    about its CoM); f = 1 floats. The base mass is randomized on env 3, so the per-env mass is
-    what is lifted. Bad lift arrays are refused with the shape or range in the message, and
-    non-finite targets or wrenches before they reach the simulator."""
-    kw = {"num_workers": 1} if name == "pybullet" else {}
-    n = 4
-    be = backends.make(name, biped, "flat", n, **kw)
-    try:
-        be.randomize([3], {"base_mass_offset": np.array([3.0])})
-        pos = np.tile([0.0, 0.0, 2.0], (n, 1))
-        pos[:, 0] = np.arange(n) * 2.0
-        be.reset(np.arange(n), pos, np.tile([1.0, 0, 0, 0], (n, 1)), np.tile(biped.default_joint_pos, (n, 1)))
-        hold = np.tile(biped.default_joint_pos, (n, 1)), np.zeros((n, len(biped.wheel_joints)))
-        lift = np.array([0.0, 0.5, 1.0, 0.5])
-        for _ in range(10):   # 0.2 s
-            be.step(*hold, lift=lift)
-        st = be.state()
-        np.testing.assert_allclose(st.base_lin_vel[:, 2], -(1 - lift) * 9.81 * 0.2, atol=0.03)
-        np.testing.assert_allclose(st.base_pos[:, 2], 2.0 - 0.5 * (1 - lift) * 9.81 * 0.2 ** 2, atol=0.01)
-        assert np.abs(st.base_ang_vel).max() < 0.05, st.base_ang_vel
-        assert not st.trunk_contact.any()      # the lift is not mistaken for ground contact
-        with pytest.raises(ValueError, match=r"lift shape \(3,\), expected \(4,\)"):
-            be.step(*hold, lift=np.zeros(3))
-        with pytest.raises(ValueError, match="lift fractions must be in"):
-            be.step(*hold, lift=np.full(n, 1.5))
-        bad = hold[0].copy()
-        bad[2, 1] = np.nan
-        with pytest.raises(ValueError, match=r"joint_targets of env\(s\) \[2\] are not finite"):
-            be.step(bad, hold[1])
-        with pytest.raises(ValueError, match="wrench arrays are not finite"):
-            be.step(*hold, (np.full((n, 3), np.inf), np.zeros((n, 3))))
-    finally:
-        be.close()
-
-
 def test_assist_wrench_is_not_trunk_contact_on_g1():
     """MuJoCo's cfrc_ext includes xfrc_applied; the backend subtracts it per trunk body. G1's
     first trunk link is not its base (pelvis_contour_link vs pelvis), so a base wrench in the air
@@ -274,5 +236,5 @@ def test_assist_wrench_is_not_trunk_contact_on_g1():
     f[:, 2] = 300.0
     for _ in range(3):
         be.step(np.tile(g1.default_joint_pos, (2, 1)), np.zeros((2, len(g1.wheel_joints))),
-                (f, np.zeros((2, 3))), lift=np.array([0.0, 0.5]))
+                (f, np.zeros((2, 3))))
     assert not be.state().trunk_contact.any()

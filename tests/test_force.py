@@ -78,28 +78,6 @@ def test_host_curriculum_law():
     assert c.force == 0.0
 
 
-def test_height_withdrawal_lowers_the_reach_not_the_magnitude():
-    """withdraw="height": s moves h_cmd to h_floor + s (h_cmd - h_floor) and the wrench keeps
-    Eq. 4's full magnitude below it; per-env scales (the assist spread) give per-env reaches."""
-    import dataclasses
-    cfg = dataclasses.replace(CFG, withdraw="height", h_floor=0.1)
-    h = np.array([0.15, 0.3, 0.45, 0.6])
-    q = np.repeat(UP, 4, 0)
-    for s in (1.0, 0.6, 0.3, 0.0):
-        reach = 0.1 + s * (0.75 - 0.1)
-        f, t = assist_wrench(h, np.full(4, 0.75), q, 0, cfg, scale=s)
-        assert np.allclose(f[:, 2], 400.0 * np.maximum(0.0, 1 - np.exp(-8.0 * (reach - h))))
-        assert np.all(t == 0)                                   # upright: no torque
-    f, _ = assist_wrench(np.full(2, 0.2), np.full(2, 0.75), np.repeat(UP, 2, 0), 0, cfg,
-                         scale=np.array([1.0, 0.0]))
-    assert f[0, 2] > 390 and f[1, 2] == 0.0                     # s = 0: nothing above h_floor
-    f_scale, _ = assist_wrench(h, np.full(4, 0.75), q, 0, CFG, scale=0.6)
-    f_height, _ = assist_wrench(h, np.full(4, 0.75), q, 0, cfg, scale=0.6)
-    assert f_height[0, 2] > f_scale[0, 2] and f_height[3, 2] == 0 < f_scale[3, 2]
-    with pytest.raises(ValueError, match="withdraw 'reach' is not valid; valid choices: scale, height"):
-        ForceGuidanceConfig(withdraw="reach")
-
-
 def test_config_validation():
     with pytest.raises(ValueError, match="t_tag"):
         ForceGuidanceConfig(t_tag=0)
@@ -125,53 +103,6 @@ def test_adaptive_scale_follows_success():
     # the scale replaces the time factor in Eq. 4
     f, _ = assist_wrench(np.array([0.1]), np.array([0.4]), UP, 0, CFG, scale=0.25)
     assert np.isclose(f[0, 2], 400 * (1 - np.exp(-8.0 * 0.3)) * 0.25)
-
-
-def test_stall_step_lowers_s_and_keeps_it_as_a_ceiling():
-    cfg = ForceGuidanceConfig(schedule="adaptive", adapt_step=0.1, adapt_high=0.75, adapt_low=0.5,
-                              adapt_stall=3, adapt_stall_factor=0.5)
-    a = AdaptiveScale(cfg, smoothing=1.0)
-    a.update(0.9)                                       # 0.9: a new low, the count restarts
-    assert (a.scale, a.since_low, a.dropped) == (pytest.approx(0.9), 0, False)
-    a.update(0.6)                                       # held by the band: counts
-    a.update(0.2)                                       # failing (raised to 1.0): does not count
-    assert (a.scale, a.since_low, a.dropped) == (1.0, 1, False)
-    a.update(0.6)
-    assert (a.since_low, a.dropped) == (2, False)
-    a.update(0.6)                                       # third held update without a new low: the step
-    assert a.dropped and a.scale == pytest.approx(0.5) and a.ceiling == pytest.approx(0.5)
-    assert (a.stall_drops, a.since_low) == (1, 0)
-    a.update(0.0)                                       # failing: the band may not raise s above the ceiling
-    assert a.scale == pytest.approx(0.5) and not a.dropped
-    a.update(0.9)                                       # withdrawing still works under it
-    assert a.scale == pytest.approx(0.4) and a.low == pytest.approx(0.4)
-    b = AdaptiveScale(cfg, smoothing=1.0)
-    b.load_state_dict(a.state_dict())                   # exact resume: ceiling and count too
-    assert (b.scale, b.ceiling, b.low, b.since_low, b.stall_drops) == (a.scale, a.ceiling, a.low, a.since_low, 1)
-    for _ in range(3):
-        a.update(0.6)
-    assert a.scale == pytest.approx(0.2) and a.stall_drops == 2
-    # below one adapt_step the step ends the help, and s = 0 is not stepped again
-    d = AdaptiveScale(ForceGuidanceConfig(schedule="adaptive", adapt_step=0.1, adapt_high=0.75, adapt_low=0.5,
-                                          adapt_stall=1, adapt_stall_factor=0.05), smoothing=1.0)
-    for _ in range(4):
-        d.update(0.6)
-    assert d.scale == 0.0 and d.stall_drops == 1
-    # without the ceiling the band gives the help back after the step
-    e = AdaptiveScale(ForceGuidanceConfig(schedule="adaptive", adapt_step=0.1, adapt_high=0.75, adapt_low=0.5,
-                                          adapt_stall=1, adapt_stall_ceiling=False), smoothing=1.0)
-    e.update(0.6)                                       # held: the step, to 0.5
-    assert e.dropped and e.scale == pytest.approx(0.5) and e.ceiling == 1.0
-    e.update(0.2)
-    assert e.scale == pytest.approx(0.6) and not e.dropped
-    # off (the default): the band alone, and no ceiling
-    c = AdaptiveScale(ForceGuidanceConfig(schedule="adaptive", adapt_step=0.1, adapt_high=0.75, adapt_low=0.5),
-                      smoothing=1.0)
-    for _ in range(10):
-        c.update(0.6)
-    assert c.scale == 1.0 and c.stall_drops == 0
-    with pytest.raises(ValueError, match="adapt_stall_factor 1.0 in"):
-        ForceGuidanceConfig(schedule="adaptive", adapt_stall=10, adapt_stall_factor=1.0)
 
 
 def test_giveback_cap_keeps_s_near_the_lowest_it_reached():

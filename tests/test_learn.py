@@ -300,33 +300,6 @@ def test_critic_warmup_fits_the_critics_and_holds_the_actor():
         PPOConfig(critic_warmup=-1)
 
 
-def test_stall_step_lowers_the_help_and_resets_the_optimizers():
-    """With adapt_stall the schedule steps s down after that many updates without a new low and
-    the learner forgets both optimizers' moments at once; the next update fills them again."""
-    from ftsr_bench.train import build, configs_for
-    m = baselines.get("ftsr")
-    task_cfg, ppo_cfg = configs_for(m, "wheeled_biped", "mujoco", "flat", 8, 10, 0, force_schedule="adaptive",
-                                    adapt_stall=2, adapt_stall_factor=0.5)
-    env, a = build(m, task_cfg, dataclasses.replace(ppo_cfg, num_steps=8), 0)
-    a.task.in_first_episode[:] = False    # let the schedule act from the first rollout
-    for _ in range(12):
-        before = a.task.adaptive.scale
-        stats = a.iterate()
-        if stats["force/stall_drops"]:
-            break
-    assert stats["force/stall_drops"] == 1
-    s = a.task.adaptive.scale             # the band's step (at most 0.005 up), then x 0.5
-    assert 0.5 * before - 1e-9 <= s <= 0.5 * (before + 0.005) + 1e-9 and a.task.adaptive.ceiling == s
-    assert len(a.optimizer.state) == 0 and len(a.student_optimizer.state) == 0
-    assert stats["force/scale"] == s
-    a.iterate()
-    assert len(a.optimizer.state) > 0 and len(a.student_optimizer.state) > 0
-    assert a.task.adaptive.scale <= s
-    env, b = _small_learner()             # off by default: no stall column, the optimizer is kept
-    b.task.in_first_episode[:] = False
-    assert "force/stall_drops" not in b.iterate() and len(b.optimizer.state) > 0
-
-
 def test_bfloat16_update_matches_float32():
     """The bf16 update (autocast matmuls) takes nearly the same step as float32 on one batch."""
     env, a = _small_learner(epochs=1, minibatches=1)
@@ -395,7 +368,7 @@ def test_a_warm_start_into_a_wider_critic_state_computes_the_sources_values(norm
     m = baselines.get("ftsr")
     learners = {}
     for who in ("teacher", "critic"):
-        t, p = configs_for(m, "wheeled_biped", "mujoco", "flat", 8, 10, 0, assist_observed=who)
+        t, p = configs_for(m, "wheeled_biped", "mujoco", "flat", 8, 10, 0, {"task.assist_observed": who})
         learners[who] = build(m, t, dataclasses.replace(p, normalize_obs=normalize), 0)[1]
     src, dst = learners["teacher"], learners["critic"]
     src.policy.update_normalizers(src.obs)

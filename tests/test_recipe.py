@@ -135,7 +135,7 @@ def test_the_hour_recipe_trains_as_its_run_did(tmp_path):
     """Two iterations of configs/ftsr_hour_flat.toml and of the run's own config.json (the run
     the recipe was written from) log the same numbers."""
     a, b = tmp_path / "recipe", tmp_path / "record"
-    for src, out in ((ROOT / "configs" / "ftsr_hour_flat.toml", a), (ROOT / "docs/run_records/h45s12/config.json", b)):
+    for src, out in ((ROOT / "configs" / "ftsr_hour_flat.toml", a), (ROOT / "docs/notebook/run_records/h45s12/config.json", b)):
         r = cli("train", "--config", src, "--iterations", "2", "--no-progress", "--out", out)
         assert r.returncode == 0, r.stderr[-2000:]
     assert _rows(a / "progress.csv") == _rows(b / "progress.csv") and len(_rows(a / "progress.csv")) == 2
@@ -151,7 +151,7 @@ def test_the_evaluation_protocol_is_the_schema_s_training_only_fields_at_their_d
                     "standing_reset", "unactuated_s", "fixed_command", "student_fraction", "randomize",
                     "spawn_type", "friction_combine", "restitution_combine", "dr", "single_stage"}
     trained = TaskConfig(terrain="flat", stagger_start=True, assist_dropout=0.3, assist_spread=0.3, pose_curriculum=True,
-                         rise_starts=0.3, rise_start_capacity=100, rise_start_mirror=True, rise_start_help_share=0.5,
+                         rise_starts=0.3, rise_start_capacity=100, rise_start_mirror=True,
                          stage_heights=(0.4, 0.7, 0.75), reward_weights=(("no_fly", None, None, -0.2),),
                          reward_poses=(("height_floor", ("front",)),), idle_s=3.0, episode_success="rose_and_held",
                          assist_motor_speed=2.0, history=3, action_clip=3.0, initial_stage=1,
@@ -200,3 +200,28 @@ def test_every_method_preset_sets_keys_of_the_schema():
             for p in path:
                 obj = getattr(obj, p)
             assert obj == v, (m.name, k)
+
+
+def test_removed_mechanisms_read_where_off_and_are_refused_where_on(tmp_path):
+    """A run record or checkpoint from before the removals (stall step, lift form, withdrawal by
+    height, low-help banking) reads as before where those were off; one that used them is
+    refused with the key named; their former options point to why."""
+    import tomllib
+
+    from ftsr_bench import checkpoint
+    from ftsr_bench.recipe import RecipeError, resolve
+    old = json.loads((ROOT / "docs/notebook/run_records/h45s12/config.json").read_text())
+    assert old["task"]["force"]["adapt_stall"] == 0 and old["task"]["force"]["form"] == "wrench"
+    assert resolve(ROOT / "docs/notebook/run_records/h45s12/config.json").task.force.schedule == "adaptive"
+    for key, value in (("adapt_stall", 150), ("form", "lift"), ("withdraw", "height")):
+        bad = json.loads(json.dumps(old))
+        bad["task"]["force"][key] = value
+        (tmp_path / "bad.json").write_text(json.dumps(bad))
+        with pytest.raises(RecipeError, match=f"sets task.force.{key} = {value!r}, a mechanism removed"):
+            resolve(tmp_path / "bad.json")
+    d, task, ppo = checkpoint.load(ROOT / "checkpoints/ftsr_hour_flat_s12.pt")   # saved with them, off
+    assert task.force.schedule == "adaptive"
+    text = (ROOT / "configs" / "ftsr_hour_flat.toml").read_text()
+    assert "adapt_stall" not in tomllib.loads(text)["task"]["force"]
+    r = cli("train", "--adapt-stall", "100", "--out", tmp_path / "x")
+    assert r.returncode == 2 and "option --adapt-stall was removed with the stall step, measured not to help" in r.stderr

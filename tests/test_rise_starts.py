@@ -112,36 +112,8 @@ def test_frontier_draw_goes_to_the_heights_the_policy_half_masters():
     assert np.allclose(bank.bin_outcomes[0], [200 * 0.98 ** 50 + 50, 50])
     assert bank.bin_outcomes[2].tolist() == [200, 100]
     # an unknown draw is refused, naming the choices
-    with pytest.raises(ValueError, match="'middle'.*uniform, frontier, stratified"):
+    with pytest.raises(ValueError, match="'middle'.*uniform, frontier$"):
         RiseStateBank(1, 3, 4, 4, draw="middle")
-
-
-def test_stratified_draw_gives_every_filled_height_bin_the_same_share():
-    bank = RiseStateBank(num_envs=1, dim=3, trace_len=700, capacity=700, top_height=0.6, draw="stratified")
-    # a lopsided bank, as a policy that is lifted upright early fills it: 600 high states (bin 4,
-    # 0.45 m), 80 in the middle (bin 2), 20 low (bin 0); bins 1, 3, 5 empty
-    heights = np.concatenate([np.full(600, 0.45), np.full(80, 0.25), np.full(20, 0.05)])
-    for i, h in enumerate(heights):
-        bank.record(np.array([0]), np.array([[i, 0.0, h]]))
-    bank.commit(np.array([0]), np.array([2]))
-    rng = np.random.default_rng(3)
-    rows, poses, bins = bank.draw(9000, rng)
-    share = np.bincount(bins, minlength=6) / 9000
-    assert np.allclose(share[[0, 2, 4]], 1 / 3, atol=0.02) and share[[1, 3, 5]].sum() == 0
-    # within a bin every state alike: all 20 low states drawn, ~150 times each
-    low = rows[bins == 0, 0].astype(int)
-    assert set(low.tolist()) == set(range(680, 700))
-    assert np.bincount(low - 680).min() > 100
-    assert (poses == 2).all() and np.allclose(rows[:, 2], heights[rows[:, 0].astype(int)])
-    # the outcomes by bin are kept as with the other draws, and do not move the draw
-    bank.record_outcome(np.repeat([0, 4], 100), np.concatenate([np.zeros(100), np.ones(100)]))
-    _, _, again = bank.draw(9000, rng)
-    assert np.allclose(np.bincount(again, minlength=6)[[0, 2, 4]] / 9000, 1 / 3, atol=0.02)
-    # the uniform draw of the same bank follows its make-up instead (~86 % high)
-    uniform = RiseStateBank(num_envs=1, dim=3, trace_len=700, capacity=700, top_height=0.6)
-    uniform.bank[:], uniform.counters[0] = bank.bank, 700
-    _, _, ub = uniform.draw(9000, rng)
-    assert np.isclose((ub == 4).mean(), 600 / 700, atol=0.02)
 
 
 def test_rises_fill_the_bank_and_rise_starts_are_unassisted_and_kept_apart():
@@ -175,41 +147,6 @@ def test_rises_fill_the_bank_and_rise_starts_are_unassisted_and_kept_apart():
     assert "rise_bank/states" in stats
     # the evaluation protocol never starts from the bank
     assert eval_config(cfg, "mujoco", "flat", 8, 0).rise_starts == 0.0
-
-
-def test_help_share_banks_only_the_rises_of_the_lowest_help_episodes():
-    # rise_start_help_share 0.5 with a spread of 0.2 at s = 1: s_ep in [0.8, 1] (320-400 N,
-    # every one lifts a robot doing nothing above the success height); only the rises of the
-    # episodes with v >= 0.5 (s_ep <= 0.9) enter the bank, the others are reached, not banked
-    cfg = TaskConfig(num_envs=32, seed=5, episode_s=4, rise_starts=0.2, assist_spread=0.2,
-                     rise_start_help_share=0.5)
-    task = FallRecoveryTask(cfg)
-    bank, committed = task.rise_bank, []
-    commit = bank.commit
-
-    def spy(ids, poses, mirror=None):
-        committed.append(task.assist_offset[np.asarray(ids, dtype=np.int64)].copy())
-        return commit(ids, poses, mirror)
-
-    bank.commit = spy
-    reached = []
-    for _ in range(400):
-        before = task._rise_reached.copy()
-        task.step(np.zeros((32, task.J)))
-        new = task._rise_reached & ~before
-        reached.append(task.assist_offset[new])
-    banked, reached = np.concatenate(committed), np.concatenate(reached)
-    assert len(reached) >= 40 and (reached < 0.5).sum() >= 10   # high-help rises happened
-    assert len(banked) == (reached >= 0.5).sum() > 0 and banked.min() >= 0.5
-    assert bank.rises == len(banked) and bank.size > 0
-    # the evaluation protocol (no spread, no rise starts) takes such a training config
-    ev = eval_config(cfg, "mujoco", "flat", 8, 0)
-    assert ev.assist_spread == 0.0 and ev.rise_start_help_share == 1.0
-    # refused without a spread to rank the episodes by, and outside (0, 1], naming the value
-    with pytest.raises(ValueError, match="rise_start_help_share.*assist_spread"):
-        TaskConfig(rise_starts=0.3, rise_start_help_share=0.5)
-    with pytest.raises(ValueError, match="rise_start_help_share"):
-        TaskConfig(rise_starts=0.3, assist_spread=0.3, rise_start_help_share=0.0)
 
 
 def test_rise_start_episodes_stay_out_of_the_pose_and_unassisted_statistics():

@@ -7,7 +7,6 @@ import torch
 
 import ftsr_bench
 from ftsr_bench.config import POSES, TaskConfig
-from ftsr_bench.rotations import quat_from_euler
 from ftsr_bench.evaluate import eval_config
 from ftsr_bench.force import ForceGuidanceConfig
 from ftsr_bench.task import FallRecoveryTask
@@ -126,34 +125,6 @@ def test_assist_wrench_is_observed_by_the_teacher_or_by_the_critic_only():
     assert np.all(o["teacher"][:, -6:] == 0) and np.allclose(o["critic"][:, -6:], wrench)
     with pytest.raises(ValueError, match="assist_observed 'actor'.*teacher, critic"):
         TaskConfig(assist_observed="actor")
-
-
-def test_lift_form_is_reduced_gravity_reported_as_its_total():
-    """form "lift": no base wrench; every body carries s lift_max of its weight (MuJoCo's
-    xfrc_applied summed over the robot's bodies is that fraction of m g, nothing at the base
-    beyond its own share, no torque), the teacher sees the total as the force slot, C1 its size
-    over F_max; off in the unactuated window and once s = 0."""
-    cfg = TaskConfig(num_envs=4, randomize=False, pose="back",
-                     force=ForceGuidanceConfig(form="lift", lift_max=0.5, t_tag=100))
-    t = FallRecoveryTask(cfg)
-    o, _, _, _, info = t.step(np.zeros((4, 8)))
-    assert np.all(info["force"] == 0)                 # the unactuated window
-    t.iteration = 50                                  # s = 0.5: a quarter of the weight lifted
-    for _ in range(40):
-        o, _, _, _, info = t.step(np.zeros((4, 8)))
-    be = t.backend
-    np.testing.assert_allclose(info["force"][:, 2], 0.25 * t.weight)
-    assert np.all(info["force"][:, :2] == 0) and np.all(info["torque"] == 0)
-    np.testing.assert_allclose(info["costs"][:, 0], 0.25 * t.weight / cfg.force.f_max)
-    np.testing.assert_allclose(o["teacher"][:, -6:-3], info["force"] / cfg.force.f_max)
-    xf = be.xfrc[:, be.robot_bodies]
-    np.testing.assert_allclose(xf[..., 2].sum(-1), 0.25 * be.total_mass * 9.81, rtol=1e-6)
-    assert np.all(xf[..., [0, 1, 3, 4, 5]] == 0)
-    base_share = be.model.body_mass[be.base_id] / be.total_mass
-    np.testing.assert_allclose(be.xfrc[:, be.base_id, 2], 0.25 * base_share * be.total_mass * 9.81)
-    t.iteration = 100                                 # s = 0
-    _, _, _, _, info = t.step(np.zeros((4, 8)))
-    assert np.all(info["force"] == 0) and np.all(be.xfrc[:, be.robot_bodies] == 0)
 
 
 def test_parallel_api():

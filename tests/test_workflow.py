@@ -363,7 +363,7 @@ def test_rise_start_statistics_reach_progress_csv(tmp_path):
     from ftsr_bench.rise_starts import HEIGHT_BINS
     from ftsr_bench.train import configs_for, train
     m = baselines.get("ftsr")
-    task_cfg, ppo_cfg = configs_for(m, "wheeled_biped", "mujoco", "flat", 8, 3, 0, rise_starts=0.3)
+    task_cfg, ppo_cfg = configs_for(m, "wheeled_biped", "mujoco", "flat", 8, 3, 0, {"task.rise_starts": 0.3})
     train(m, task_cfg, ppo_cfg, 1, tmp_path, progress=False, log=lambda *a: None)
     row = list(csv.DictReader(open(tmp_path / "progress.csv")))[-1]
     bins = [k for k in row if k.startswith("rise_start_success/h")]
@@ -380,7 +380,7 @@ def test_bfloat16_on_a_cpu_without_bf16_is_warned(tmp_path, monkeypatch, native)
     monkeypatch.setattr(tr, "cpu_bf16_matmul", lambda: native)
     m = baselines.get("ftsr")
     task_cfg, ppo_cfg = tr.configs_for(m, "wheeled_biped", "mujoco", "flat", 8, 1, 0,
-                                       update_precision="bfloat16")
+                                       {"ppo.update_precision": "bfloat16"})
     said = []
     tr.train(m, task_cfg, ppo_cfg, 1, tmp_path, progress=False, log=said.append)
     warned = [s for s in said if "bfloat16" in s and "avx512_bf16" in s]
@@ -437,7 +437,7 @@ def test_periodic_eval_is_the_protocol_on_the_current_policy(tmp_path):
     from ftsr_bench.train import configs_for, train
     m = baselines.get("ftsr")
     task_cfg, ppo_cfg = configs_for(m, "wheeled_biped", "mujoco", "flat", 16, 3, 0,
-                                    force_schedule="adaptive", force_scale_start=0.0)
+                                    {"task.force.schedule": "adaptive", "task.force.adapt_start": 0.0})
     kw = dict(progress=False, log=lambda *a: None, eval_every=1, eval_episodes=8, eval_seed=99,
               checkpoint_every=1)
     train(m, task_cfg, ppo_cfg, 2, tmp_path, init_from="checkpoints/ftsr_wheeled_biped.pt", **kw)

@@ -128,10 +128,6 @@ class TaskPPO(PPO):
                       "force/scale": self.task.force_scale})
         stats.update({k: v for k, v in rollout.items()
                       if k.startswith(("pose_success/", "force_scale/", "rise_bank/", "rise_start_success/")) or k.endswith("_episode_success")})
-        if "stall_drops" in rollout:
-            stats["force/stall_drops"] = rollout["stall_drops"]
-            if rollout["stall_dropped"]:   # s was stepped down: a fresh optimizer, as each staged phase had
-                self.reset_optimizers()
         if self.replay is not None:   # every iteration, so progress.csv has the columns from row 1
             stats.setdefault("loss/auxiliary", 0.0)
             stats.update({"imitation/kept_episodes": self._kept, "imitation/replay_episodes": self.replay.episodes,

@@ -9,7 +9,7 @@ max(R - V(s), 0); here the weight is 1 for every sample of a kept episode and 0 
 the episode's success (TaskConfig.episode_success's rule) standing in for R > V. Why:
 unassisted rises appear in training rollouts once in tens of iterations (~1 % of the
 unassisted episodes near the help's floor), and PPO's one-pass use of them did not keep
-what was found (docs/sixty_minute_attempts.md: 13 % unassisted at 32 minutes, 0 % three minutes later).
+what was found (docs/notebook/sixty_minute_attempts.md: 13 % unassisted at 32 minutes, 0 % three minutes later).
 
 What is stored per env while an episode runs (`EpisodeTraces`): the observation groups the
 actor reads (the policy observation and the teacher's privileged input; the student history
@@ -124,8 +124,8 @@ class GroupedReplay:
     """One `SuccessReplay` per group (here: the fallen pose), capacity / groups samples each;
     a batch draws equally from the groups that hold samples. Why: with one FIFO, the pose the
     policy rises from most often (front) fills the replay and its rises pull the shared actor
-    away from the rarer ones (docs/sixty_minute_attempts.md: the back pose's assisted rise fell from 100 % to 25 %).
-    Measured (docs/sixty_minute_attempts.md, eighth session): equal shares from FIFOs of very unequal size (front
+    away from the rarer ones (docs/notebook/sixty_minute_attempts.md: the back pose's assisted rise fell from 100 % to 25 %).
+    Measured (docs/notebook/sixty_minute_attempts.md, eighth session): equal shares from FIFOs of very unequal size (front
     5,000 samples, the rest ~70-1,100) made the `--desired-kl 0.02` run worse, 0-1 % where it
     had 36 %. `draw="size"`: a batch is uniform over all stored samples instead, so only the
     per-pose capacity (the commonest pose cannot push the others' rises out of the FIFO)

@@ -427,12 +427,6 @@ class PPO:
         return {"loss/student_mse": total / n}
 
     # -- loop ---------------------------------------------------------------------------------
-    def reset_optimizers(self):
-        """Forget the Adam moments (and step counts) of both optimizers; the learning rate stays."""
-        self.optimizer.state.clear()
-        if self.student_optimizer is not None:
-            self.student_optimizer.state.clear()
-
     def iterate(self):
         t0 = time.time()
         b = self.collect()
