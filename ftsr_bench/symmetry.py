@@ -103,3 +103,20 @@ def vectors(link_perm, kind) -> SignedPermutation:
     k = len(link_perm)
     perm = (np.asarray(link_perm)[:, None] * 3 + np.arange(3)).ravel()
     return SignedPermutation(perm, np.tile(np.asarray(kind, dtype=np.float64), k))
+
+
+def observation_maps(spec, joints: SignedPermutation, leg_idx, grid_shape, critic_sees_wrench: bool,
+                     history: int) -> dict:
+    """The left-right mirror of the task's observation groups and action as signed permutations
+    (slot layouts in task.py's docstring). joints: `joint_mirror` of the spec's joints."""
+    legs = list(leg_idx)
+    leg = SignedPermutation(np.array([legs.index(joints.perm[i]) for i in legs]), joints.sign[legs])
+    sg = SignedPermutation.signs
+    policy = SignedPermutation.concat(sg(PSEUDO), sg(POLAR), sg((1.0, -1.0, -1.0)), leg, joints, joints)
+    wrench = SignedPermutation.concat(sg(POLAR), sg(PSEUDO))
+    teacher = SignedPermutation.concat(
+        vectors(link_mirror(spec.foot_links), POLAR), sg((1.0,)), sg(POLAR), sg(QUAT), sg(POLAR), sg(PSEUDO),
+        wrench)
+    critic = [grid_mirror(*grid_shape), sg((1.0,)), sg(POLAR)] + ([wrench] if critic_sees_wrench else [])
+    return {"policy": policy, "teacher": teacher, "critic": SignedPermutation.concat(*critic),
+            "history": policy.tile(history), "action": joints}

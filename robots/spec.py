@@ -6,7 +6,10 @@ motor model's limits, action scales, contact links and the task's heights.
 """
 from __future__ import annotations
 
+import functools
+import re
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -70,3 +73,34 @@ class RobotSpec:
 
     def arr(self, name: str) -> np.ndarray:
         return np.asarray(getattr(self, name), dtype=np.float64)
+
+
+@functools.lru_cache(maxsize=None)
+def _urdf_joint_texts(urdf_path: str, joint_names: tuple[str, ...]) -> dict:
+    """Each joint's `<joint>` element text in the URDF ("" when absent), read once per file."""
+    text = Path(urdf_path).read_text()
+    found = {j: re.search(rf'<joint name="{j}"[^>]*>.*?</joint>', text, re.S) for j in joint_names}
+    return {j: m.group(0) if m else "" for j, m in found.items()}
+
+
+def urdf_joint_limits(spec: RobotSpec) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) position limits (rad) of the spec's joints from its URDF, +-inf where none."""
+    texts = _urdf_joint_texts(spec.urdf_path, spec.joint_names)
+    lo, hi = np.full(spec.num_joints, -np.inf), np.full(spec.num_joints, np.inf)
+    for i, j in enumerate(spec.joint_names):
+        lim = re.search(r'lower="([^"]+)" upper="([^"]+)"', texts[j])
+        if lim:
+            lo[i], hi[i] = float(lim.group(1)), float(lim.group(2))
+    return lo, hi
+
+
+def urdf_roll_axis_joints(spec: RobotSpec) -> tuple[str, ...]:
+    """Joints whose axis (from the URDF) is not along y: their angle changes sign in a mirror."""
+    texts = _urdf_joint_texts(spec.urdf_path, spec.joint_names)
+    out = []
+    for j in spec.joint_names:
+        ax = re.search(r'<axis xyz="([^"]+)"', texts[j])
+        axis = np.array([float(v) for v in ax.group(1).split()]) if ax else np.array([1.0, 0.0, 0.0])
+        if abs(axis[1]) < 0.5:
+            out.append(j)
+    return tuple(out)

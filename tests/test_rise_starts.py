@@ -10,7 +10,8 @@ import pytest
 from ftsr_bench.config import TaskConfig
 from ftsr_bench.evaluate import eval_config
 from ftsr_bench.rise_starts import RiseStateBank, pack, state_dim, state_mirror, unpack
-from ftsr_bench.task import RISE_BANK_MIN, FallRecoveryTask
+from ftsr_bench.curricula import RISE_BANK_MIN
+from ftsr_bench.task import FallRecoveryTask
 
 FIELDS = ("base_lin_vel", "base_ang_vel", "joint_pos", "joint_vel", "base_quat")
 

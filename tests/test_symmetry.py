@@ -9,6 +9,7 @@ import torch
 from ftsr_bench.config import TaskConfig
 from ftsr_bench.symmetry import QUAT, SignedPermutation, grid_mirror, joint_mirror
 from ftsr_bench.task import FallRecoveryTask
+from robots.spec import urdf_joint_limits
 
 M = np.array([1.0, -1.0, 1.0])
 
@@ -64,7 +65,7 @@ def test_mirrored_start_and_actions_give_mirrored_observations_and_equal_rewards
     # an asymmetric start: env 0's joints and velocities perturbed, env 1 its mirror
     s = task.state
     q = s.joint_pos[0] + rng.uniform(-0.3, 0.3, task.J)
-    lo, hi = task._joint_limits()
+    lo, hi = urdf_joint_limits(task.spec)
     q = np.clip(q, lo + 0.05, hi - 0.05)
     task.backend.reset(np.array([0]), s.base_pos[:1], s.base_quat[:1], q[None], rng.normal(0, 0.3, (1, 3)),
                        rng.normal(0, 0.5, (1, 3)), rng.normal(0, 1.0, (1, task.J)))

@@ -281,19 +281,19 @@ def test_pose_curriculum_samples_failed_poses_more():
     t = FallRecoveryTask(TaskConfig(num_envs=8, randomize=False, pose_curriculum=True, assist="none"))
     t.pose_success[:] = (1.0, 0.0, 0.5, 0.5)            # front mastered, back always failing
     w = np.array([0.2, 1.2, 0.7, 0.7])
-    assert np.allclose(t.pose_weights, w / w.sum())
-    counts = np.bincount([("front", "back", "left", "right").index(p) for p in t._sample_poses(np.arange(8000))],
+    assert np.allclose(t.poses.weights, w / w.sum())
+    counts = np.bincount([("front", "back", "left", "right").index(p) for p in t.poses.sample(np.arange(8000), t.rng)],
                          minlength=4)
     assert np.allclose(counts / 8000, w / w.sum(), atol=0.02)
     # episode outcomes move each pose's smoothed success by 5 % of the gap
     t.pose_idx[:] = (0, 0, 1, 1, 2, 2, 3, 3)
     heights = np.array([0.1, 0.1, 0.7, 0.7, 0.7, 0.1, 0.7, 0.7])
-    t._track_poses(np.arange(8), t.episode_succeeded(np.arange(8), heights))
+    t.poses.episode_end(t.pose_idx[np.arange(8)], t.episode_succeeded(np.arange(8), heights))
     assert np.allclose(t.pose_success, (0.95, 0.05, 0.5, 0.525))
     # without the flag the poses stay uniform
     u = FallRecoveryTask(TaskConfig(num_envs=2, randomize=False, assist="none"))
     u.pose_success[:] = (1.0, 0.0, 0.5, 0.5)
-    c = np.bincount([("front", "back", "left", "right").index(p) for p in u._sample_poses(np.arange(8000))])
+    c = np.bincount([("front", "back", "left", "right").index(p) for p in u.poses.sample(np.arange(8000), u.rng)])
     assert np.allclose(c / 8000, 0.25, atol=0.02)
 
 
@@ -317,8 +317,8 @@ def test_assist_per_pose_gives_each_pose_its_own_adaptive_scale():
     # later rollouts move each pose's average by its share of the episodes (front 6 of 8 here)
     t._ep_stats_pose[0], t._ep_stats_pose[1], t._stats[3] = (6, 0), (2, 2), 1.0
     t.end_rollout(2)
-    assert t.pose_adaptive[0].ema == pytest.approx(1.0 - 0.3 * 0.75)
-    assert t.pose_adaptive[1].ema == pytest.approx(0.0 + 0.3 * 0.25)
+    assert t.help.pose_adaptive[0].ema == pytest.approx(1.0 - 0.3 * 0.75)
+    assert t.help.pose_adaptive[1].ema == pytest.approx(0.0 + 0.3 * 0.25)
     assert np.allclose(t.pose_scales, (0.79, 0.81, 0.8, 0.8))
     # each env's help is its pose's s (0 for dropout episodes)
     t.pose_idx[:] = (0, 1, 0, 1, 0, 1, 0, 1)
@@ -365,29 +365,29 @@ def test_assist_split_below_keeps_one_scale_until_it_falls_there_then_one_per_po
     # above the level: the one s (pooled 6 of 8 = 0.75 > 0.5, s 0.21 -> 0.205), as without the rule
     stats = rollout(t, (4, 4), (4, 2))
     rollout(one, (4, 4), (4, 2))
-    assert t.pose_adaptive is None and t.force_scale == pytest.approx(0.205) == one.force_scale
+    assert t.help.pose_adaptive is None and t.force_scale == pytest.approx(0.205) == one.force_scale
     assert stats["force_scale/front"] == pytest.approx(0.205) == stats["force_scale/right"]
     # the next rollout takes it to 0.2: the split, each pose from the one s's state
     rollout(t, (4, 4), (4, 2))
-    assert t.pose_adaptive is not None and np.allclose(t.pose_scales, 0.2)
-    assert all(a.ema == pytest.approx(t.adaptive.ema) and a.lowest == pytest.approx(0.2) for a in t.pose_adaptive)
+    assert t.help.pose_adaptive is not None and np.allclose(t.pose_scales, 0.2)
+    assert all(a.ema == pytest.approx(t.help.adaptive.ema) and a.lowest == pytest.approx(0.2) for a in t.help.pose_adaptive)
     # from then on each pose by its own episodes: front all succeed, back all fail. The back's
     # average starts at the one s's (0.75) and takes two rollouts to fall into the band (s 0.19),
     # then the help comes back up to its lowest s plus the give-back 0.1; left/right had none
     for _ in range(60):
         rollout(t, (4, 4), (4, 0))
     assert np.allclose(t.pose_scales, (0.0, 0.29, 0.2, 0.2))
-    assert t.adaptive.scale == pytest.approx(0.2)   # the one s is no longer moved
+    assert t.help.adaptive.scale == pytest.approx(0.2)   # the one s is no longer moved
     # saved and loaded: split stays split; a task saved before its split loads unsplit
     buf = io.BytesIO()
     torch.save(t.state_dict(), buf)
     buf.seek(0)
     v = FallRecoveryTask(cfg)
     v.load_state_dict(torch.load(buf, weights_only=True))
-    assert v.pose_adaptive is not None and np.array_equal(v.pose_scales, t.pose_scales)
+    assert v.help.pose_adaptive is not None and np.array_equal(v.pose_scales, t.pose_scales)
     w = FallRecoveryTask(cfg)
     w.load_state_dict(FallRecoveryTask(cfg).state_dict())
-    assert w.pose_adaptive is None and w.force_scale == pytest.approx(0.21)
+    assert w.help.pose_adaptive is None and w.force_scale == pytest.approx(0.21)
     for bad in (dict(assist_per_pose=True), dict(force=ForceGuidanceConfig()), dict(assist_split_below=1.5)):
         with pytest.raises(ValueError, match="assist_split_below"):
             TaskConfig(**{"assist_split_below": 0.2, "force": force, **bad})
@@ -467,7 +467,7 @@ def test_assist_motor_speed_gives_assisted_episodes_headroom_that_comes_off_with
     _, _, _, _, info = task.step(np.zeros((128, 8)))
     assert np.all(info["force"][~on] == 0) and np.all(info["force"][on & (s_ep > 0), 2] > 0)
     # at s = 0 a fresh episode has the robot's own motors
-    task.adaptive.scale = 0.0
+    task.help.adaptive.scale = 0.0
     task._reset(np.arange(128))
     assert np.allclose(act.vmax, v0)
     with pytest.raises(ValueError, match="assist_motor_speed"):
@@ -495,7 +495,7 @@ def test_assisted_frac_above_h2_counts_only_the_assisted_episodes_steps():
     stats = task.end_rollout(1)
     assert stats["frac_above_h2"] <= 1 - off.mean() + 1e-9
     assert stats["assisted_frac_above_h2"] == 1.0
-    assert task.adaptive.scale == pytest.approx(1.0 - cfg.force.adapt_step)   # withdrawn: 1.0 > 0.5
+    assert task.help.adaptive.scale == pytest.approx(1.0 - cfg.force.adapt_step)   # withdrawn: 1.0 > 0.5
     quiet = task.end_rollout(2)                    # no step since: no assisted env-step counted
     assert np.isnan(quiet["assisted_frac_above_h2"])
 
