@@ -1,9 +1,10 @@
 """PyBullet backend: the same URDF and heightfield, torque control with the shared actuation
 function on every substep (default motors disabled), the wrench re-applied every substep
 (PyBullet clears external forces after each stepSimulation), environments spread over
-worker processes so all cores are used: each worker holds one DIRECT client (one world) with
-the terrain and its environments' robots, which collide with the ground only (collision
-filter groups), so one stepSimulation steps them all.
+worker processes so all cores are used: each worker holds DIRECT clients (worlds) of up to
+ROBOTS_PER_WORLD robots each with their ground, robots colliding with the ground only (collision
+filter groups), so one stepSimulation steps a world's robots together. A worker runs all the
+substeps of one world, then the next (its data stays in the CPU cache for the four).
 
 Conventions converted at this module's boundary only:
 - quaternions: PyBullet (x, y, z, w) <-> project (w, x, y, z);
@@ -30,6 +31,10 @@ orders from a socket, writes its C library's chatter nowhere, keeps its stderr i
 file that the parent quotes if the worker dies, and ends when its parent does (`lifeline`).
 Not supported by PyBullet's API: changing the base CoM at run time (`base_com_offset` is
 ignored, and reported in `unsupported_randomization`) and joint armature.
+
+Why one module of ~700 lines: it is the whole boundary to one engine (its worlds, robots, the
+worker program and the parent's handle on it), and every frame conversion above has to stay in
+one place.
 """
 from __future__ import annotations
 

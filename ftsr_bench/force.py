@@ -172,8 +172,9 @@ def assist_costs(force, torque, cfg: ForceGuidanceConfig):
 
 @dataclass(frozen=True)
 class ForceCurriculumConfig:
-    """HoST's force curriculum (docs/reference.md): an upward force while nearly upright,
-    decreased at resets whenever the resetting envs stood up on average."""
+    """HoST's force curriculum (docs/reference.md): an upward force while nearly upright, each
+    env's own, decreased at that env's resets when the envs resetting with it stood up on
+    average."""
     f_start: float = 163.0        # N (HoST: 200 N on a 35 kg G1, ~0.6 m g; here 0.6 m g)
     f_step: float = 20.0          # N removed per decay event
     upright_gz: float = -0.8      # applied only while projected gravity z < this
@@ -184,12 +185,16 @@ class ForceCurriculumConfig:
 
 
 class ForceCurriculum:
-    """Stateful curriculum (its state is checkpointed by the learner)."""
+    """HoST's curriculum as its public code keeps it (`update_force_curriculum(env_ids)`): the
+    force and the action rescaler are per-env buffers, and a reset changes only the resetting
+    envs' entries, so each env loses help at its own resets. (A single shared force lowered at
+    every batch of resets lost it at nearly every step once the resets were staggered.) Its
+    state is checkpointed by the learner."""
 
-    def __init__(self, cfg: ForceCurriculumConfig):
+    def __init__(self, cfg: ForceCurriculumConfig, num_envs: int):
         self.cfg = cfg
-        self.force = cfg.f_start
-        self.rescale = cfg.rescale_start
+        self.force = np.full(num_envs, cfg.f_start)
+        self.rescale = np.full(num_envs, cfg.rescale_start)
 
     def wrench(self, proj_gravity_z):
         n = len(proj_gravity_z)
@@ -197,13 +202,17 @@ class ForceCurriculum:
         f[:, 2] = np.where(np.asarray(proj_gravity_z) < self.cfg.upright_gz, self.force, 0.0)
         return f, np.zeros((n, 3))
 
-    def on_reset(self, final_heights):
-        if len(final_heights) and float(np.mean(final_heights)) > self.cfg.success_height:
-            self.force = max(0.0, self.force - self.cfg.f_step)
-            self.rescale = max(self.cfg.rescale_min, self.rescale - self.cfg.rescale_step)
+    def on_reset(self, ids, final_heights):
+        """Envs `ids` end their episodes at `final_heights`: if those stood up on average, their
+        own force and rescaler step down."""
+        if len(ids) and float(np.mean(final_heights)) > self.cfg.success_height:
+            self.force[ids] = np.maximum(0.0, self.force[ids] - self.cfg.f_step)
+            self.rescale[ids] = np.maximum(self.cfg.rescale_min, self.rescale[ids] - self.cfg.rescale_step)
 
     def state_dict(self):
-        return {"force": self.force, "rescale": self.rescale}
+        return {"force": self.force.tolist(), "rescale": self.rescale.tolist()}
 
     def load_state_dict(self, d):
-        self.force, self.rescale = float(d["force"]), float(d["rescale"])
+        # a checkpoint from before the per-env buffers holds one number: every env starts there
+        self.force[:] = np.asarray(d["force"], dtype=np.float64)
+        self.rescale[:] = np.asarray(d["rescale"], dtype=np.float64)

@@ -264,7 +264,7 @@ class FallRecoveryTask:
                                       force_gate_stage1=cfg.force_gate_mg_stage1 * self.weight)
         if cfg.single_stage is None:
             self.schedule.stage = cfg.initial_stage     # continuing a staged run from its weights
-        self.curriculum = ForceCurriculum(cfg.curriculum) if cfg.assist == "curriculum" else None
+        self.curriculum = ForceCurriculum(cfg.curriculum, n) if cfg.assist == "curriculum" else None
         self.iteration = 0
         self.help = HelpSchedule(cfg)
         self.poses = PoseCurriculum(cfg)
@@ -438,7 +438,7 @@ class FallRecoveryTask:
         self.last_action[:] = self.action
         self.action[:] = a
         if c.relative_actions:   # HoST: target = current q + beta * scale * a
-            beta = self.curriculum.rescale if self.curriculum else 1.0
+            beta = self.curriculum.rescale[:, None] if self.curriculum else 1.0
             targets = self.state.joint_pos + beta * self.scale * a
             targets[self.t < self.unactuated_steps] = self.q0
         else:
@@ -507,7 +507,7 @@ class FallRecoveryTask:
                 self.rises.episode_end(done_ids, rise, ok)
             info["final_pose"] = self.pose_idx[done_ids].copy()
             if self.curriculum is not None:
-                self.curriculum.on_reset(self.height[done_ids])
+                self.curriculum.on_reset(done_ids, self.height[done_ids])
             self._reset(done_ids)
             st = self.backend.state()
             # refresh the reset rows of the cached state

@@ -66,16 +66,41 @@ def test_costs():
 
 
 def test_host_curriculum_law():
-    c = ForceCurriculum(ForceCurriculumConfig(f_start=100.0, f_step=20.0, success_height=0.65))
-    f, t = c.wrench(np.array([-0.95, -0.5]))
-    assert np.allclose(f[:, 2], [100.0, 0.0]) and np.all(t == 0)   # only while nearly upright
-    c.on_reset(np.array([0.7, 0.66]))
-    assert c.force == 80.0 and np.isclose(c.rescale, 0.98)
-    c.on_reset(np.array([0.2, 0.3]))
-    assert c.force == 80.0
+    """HoST's curriculum per env, as its `update_force_curriculum(env_ids)`: the force acts only
+    while nearly upright, and a batch of resets whose envs stood up on average lowers only
+    those envs' force and rescaler (one shared force lost it at nearly every step)."""
+    c = ForceCurriculum(ForceCurriculumConfig(f_start=100.0, f_step=20.0, success_height=0.65), num_envs=3)
+    f, t = c.wrench(np.array([-0.95, -0.5, -0.95]))
+    assert np.allclose(f[:, 2], [100.0, 0.0, 100.0]) and np.all(t == 0)   # only while nearly upright
+    c.on_reset(np.array([0, 1]), np.array([0.7, 0.66]))
+    assert c.force.tolist() == [80.0, 80.0, 100.0] and np.allclose(c.rescale, [0.98, 0.98, 1.0])
+    c.on_reset(np.array([2]), np.array([0.3]))           # fell: no change
+    c.on_reset(np.array([0, 2]), np.array([0.2, 0.3]))
+    assert c.force.tolist() == [80.0, 80.0, 100.0]
     for _ in range(10):
-        c.on_reset(np.array([0.9]))
-    assert c.force == 0.0
+        c.on_reset(np.array([1]), np.array([0.9]))
+    assert c.force.tolist() == [80.0, 0.0, 100.0] and c.rescale[1] == pytest.approx(0.78)
+    f, _ = c.wrench(np.full(3, -0.95))
+    assert f[:, 2].tolist() == [80.0, 0.0, 100.0]
+    d = c.state_dict()
+    c2 = ForceCurriculum(c.cfg, num_envs=3)
+    c2.load_state_dict(d)
+    assert c2.force.tolist() == c.force.tolist() and c2.rescale.tolist() == c.rescale.tolist()
+    c2.load_state_dict({"force": 60.0, "rescale": 0.9})   # a checkpoint from before: one number for all
+    assert c2.force.tolist() == [60.0] * 3 and c2.rescale.tolist() == [0.9] * 3
+
+
+def test_host_curriculum_in_the_task_is_per_env():
+    """In the task, a reset of some envs moves only their force: the others keep theirs."""
+    from ftsr_bench.config import TaskConfig
+    from ftsr_bench.task import FallRecoveryTask
+    t = FallRecoveryTask(TaskConfig(num_envs=4, assist="curriculum", relative_actions=True, randomize=False))
+    t.height[:] = (0.8, 0.8, 0.1, 0.1)
+    t.curriculum.on_reset(np.array([0, 1]), t.height[[0, 1]])
+    assert t.curriculum.force[:2].tolist() == [t.cfg.curriculum.f_start - 20.0] * 2
+    assert t.curriculum.force[2:].tolist() == [t.cfg.curriculum.f_start] * 2
+    t.step(np.zeros((4, t.J)))   # the per-env rescaler broadcasts over the joints
+    t.backend.close()
 
 
 def test_config_validation():

@@ -134,8 +134,8 @@ class TaskPPO(PPO):
                           "imitation/replay_samples": len(self.replay)})
             self._kept = 0
         if self.task.curriculum is not None:
-            stats["force/curriculum_N"] = self.task.curriculum.force
-            stats["force/rescale"] = self.task.curriculum.rescale
+            stats["force/curriculum_N"] = float(self.task.curriculum.force.mean())   # the envs' mean
+            stats["force/rescale"] = float(self.task.curriculum.rescale.mean())
         self._reset_logs()
         return stats
 
