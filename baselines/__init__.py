@@ -9,9 +9,10 @@ configure or subclass what `ftsr_bench` defines.
 | `ftsr_beta0p001`     | the paper's beta = 0.001                                          |
 | `force_curriculum`   | HoST's force curriculum replaces force guidance (no cost terms)   |
 | `no_force_guidance`  | Eq. 4 force applied, beta = 0 (no constraint)                     |
-| `force_0p02`         | beta = 0.02                                                       |
+| `force_0p02`         | beta 20x the default (0.2): the paper's Force0.02 contrast        |
 | `no_swr`             | r^w only (no stage-wise rewards), h_cmd = h3                      |
-| `no_teacher_student` | proprioception-only actor-critic                                  |
+| `no_teacher_student` | proprioception-only actor and critics (a standard actor-critic)   |
+| `no_teacher_student_asym` | proprioception-only actor, critics with the privileged state |
 | `ppo_force_guidance` | Eq. 4 force applied, no cost critics, proprioception-only actor:  |
 |                      | plain PPO with the decaying assist                                |
 | `rma_teacher`        | all envs teachers (privileged upper bound)                        |
@@ -39,9 +40,15 @@ METHODS = {m.name: m for m in (
     Method("ftsr_beta0p001", {"ppo.cost_beta": (0.001, 0.001)}),
     Method("force_curriculum", {"task.assist": "curriculum", "ppo.use_costs": False}),
     Method("no_force_guidance", {"ppo.cost_beta": (0.0, 0.0)}),
-    Method("force_0p02", {"ppo.cost_beta": (0.02, 0.02)}),
+    # the paper's Force0.02 is 20x its beta (0.02 against 0.001): the same contrast here, 20x
+    # the default beta (PPOConfig.cost_beta, 0.01)
+    Method("force_0p02", {"ppo.cost_beta": (0.2, 0.2)}),
     Method("no_swr", {"task.single_stage": 2}),
-    Method("no_teacher_student", {"task.student_fraction": 0.0, "ppo.teacher_student": False}),
+    # the paper's "w/o T-S": a standard actor-critic, proprioception only in actor and critics
+    Method("no_teacher_student", {"task.student_fraction": 0.0, "ppo.teacher_student": False,
+                                  "ppo.privileged_critic": False}),
+    # the same actor with critics that still see the privileged state (asymmetric actor-critic)
+    Method("no_teacher_student_asym", {"task.student_fraction": 0.0, "ppo.teacher_student": False}),
     # both of FTSR's learner parts off at once (the assist and the stage-wise rewards kept):
     # plain PPO with the decaying assist, which stood up faster than FTSR in a CPU prototype
     Method("ppo_force_guidance", {"task.student_fraction": 0.0, "ppo.teacher_student": False,

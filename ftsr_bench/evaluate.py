@@ -50,7 +50,7 @@ def policy_from_checkpoint(path):
         n_values = sum(1 for k in policy_state if k.startswith("critics.") and k.endswith(".0.weight"))
     ac = ActorCritic(dims, J, hidden, enc, max(n_values, n_heads), ppo_cfg.teacher_student,
                      ppo_cfg.latent_dim, ppo_cfg.init_std, ppo_cfg.min_std, ppo_cfg.normalize_obs,
-                     ppo_cfg.shared_critic)
+                     ppo_cfg.shared_critic, ppo_cfg.privileged_critic)
     try:
         ac.load_state_dict(policy_state)
     except RuntimeError as e:

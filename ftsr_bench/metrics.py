@@ -7,7 +7,8 @@
 |          | divided by (standing steps + 1) (HoST's definition)                             |
 | E_smth   | mean over actuated steps of sum_j (q_t - 2 q_{t-1} + q_{t-2})^2 * 180/pi,       |
 |          | the true second difference (HoST's code takes a first difference), leg joints  |
-| E_engy   | sum_j |qdot_j| |tau_j| * dt per step before standing (mean over those steps)    |
+| E_engy   | sum over the steps before standing of sum_j |qdot_j| |tau_j| * dt (J): a sum    |
+|          | per episode, as HoST's evaluation code computes it (not a mean per step)        |
 
 Besides the success rate, `summarize` splits the failures (why: a policy that rises and then
 drops its stand reads like one that never rose, and the two need different fixes):
@@ -81,7 +82,7 @@ class EpisodeMetrics:
             "success": succ,
             "e_feet": self.feet_sum / (self.stand_steps + 1),
             "e_smth": self.smth_sum / np.maximum(self.smth_steps, 1),
-            "e_engy": self.engy_sum / np.maximum(self.pre_steps, 1),
+            "e_engy": self.engy_sum.copy(),
             "stood": self.stood.copy(),
             "fell_after": self.fell_after.copy(),
             "fall_time_s": np.where(self.fall_step >= 0, self.fall_step * self.dt, np.nan),

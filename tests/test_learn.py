@@ -474,7 +474,7 @@ def test_compiled_update_computes_the_same_losses_and_gradients():
 
 
 def test_no_teacher_student_starts_from_a_teacher_student_checkpoint():
-    """The ablation continues the shared FTSR checkpoint: the latent columns of the first layers
+    """The asymmetric ablation continues the shared FTSR checkpoint: the latent columns of the first layers
     go and their mean contribution moves into the biases, so for any proprioception o the new
     actor gives what the source gave with z = E[z] (E over the env's teacher observations)."""
     _, src = _small_learner("ftsr")
@@ -482,7 +482,7 @@ def test_no_teacher_student_starts_from_a_teacher_student_checkpoint():
         for p in src.policy.parameters():
             p.add_(0.1 * torch.randn_like(p))
         src.policy.norm["teacher"].mean.normal_()
-    _, dst = _small_learner("no_teacher_student")
+    _, dst = _small_learner("no_teacher_student_asym")
     assert not dst.policy.ts and src.policy.ts
     dst.load_state_dict(src.state_dict(), weights_only_policy=True)
     assert not any(k.startswith(("actor.", "critic")) for k in dst.warm_start_missing), dst.warm_start_missing
@@ -498,3 +498,50 @@ def test_no_teacher_student_starts_from_a_teacher_student_checkpoint():
         assert len(heads(dst.policy)) == len(heads(src.policy))
         for a, b in zip(heads(dst.policy), heads(src.policy)):
             assert torch.allclose(a(torch.cat([c, o], -1)), b(torch.cat([z, c, o], -1)), atol=1e-5)
+
+
+def test_no_teacher_student_is_a_standard_actor_critic():
+    """The paper's "w/o T-S": actor and critics see proprioception only, so the values do not
+    move when the privileged critic state does; `no_teacher_student_asym` keeps the asymmetric
+    critic (it did before this preset was split)."""
+    env, a = _small_learner("no_teacher_student")
+    env_b, b = _small_learner("no_teacher_student_asym")
+    assert not a.policy.ts and not a.policy.has_critic_obs and b.policy.has_critic_obs
+    first = lambda p: (p.critic if p.shared_critic else p.critics[0])[0].in_features   # noqa: E731
+    assert first(a.policy) == a.dims["policy"] and first(b.policy) == b.dims["policy"] + b.dims["critic"]
+    obs = {k: v.clone() for k, v in a.obs.items()}
+    v0 = a.policy.values(obs)
+    obs["critic"] = obs["critic"] + 5.0
+    assert torch.equal(a.policy.values(obs), v0) and not torch.equal(b.policy.values(obs), b.policy.values(b.obs))
+    env.close()
+    env_b.close()
+
+
+def test_a_standard_actor_critic_starts_from_a_teacher_student_checkpoint():
+    """`no_teacher_student` from an FTSR checkpoint: the critics lose the z and s_t columns and
+    take their mean contributions into the biases, so for any o they give what the source's
+    gave with z = E[z] and s_t = E[s_t]; no actor or critic tensor is left fresh."""
+    _, src = _small_learner("ftsr")
+    with torch.no_grad():
+        for p in src.policy.parameters():
+            p.add_(0.1 * torch.randn_like(p))
+        src.policy.norm["teacher"].mean.normal_()
+        src.policy.norm["critic"].mean.normal_()
+    _, dst = _small_learner("no_teacher_student")
+    dst.load_state_dict(src.state_dict(), weights_only_policy=True)
+    assert not any(k.startswith(("actor.", "critic")) for k in dst.warm_start_missing), dst.warm_start_missing
+    with torch.no_grad():
+        n = src.policy.norm
+        z = src.policy.teacher_encoder(n["teacher"](dst.obs["teacher"])).mean(0).expand(16, -1)
+        c = n["critic"](dst.obs["critic"]).mean(0).expand(16, -1)
+        o = n["policy"](torch.randn(16, src.dims["policy"]))
+        heads = lambda ac: [ac.critic] if ac.shared_critic else list(ac.critics)  # noqa: E731
+        for a, b in zip(heads(dst.policy), heads(src.policy)):
+            assert torch.allclose(a(o), b(torch.cat([z, c, o], -1)), atol=1e-4)
+
+
+def test_force_0p02_is_twenty_times_the_default_beta():
+    """The paper's contrast: Force0.02 is 20x its default beta (0.02 against 0.001)."""
+    from ftsr_bench.recipe import resolve
+    base, strong = resolve(method="ftsr").ppo.cost_beta, resolve(method="force_0p02").ppo.cost_beta
+    assert all(s == pytest.approx(20 * b) for s, b in zip(strong, base))

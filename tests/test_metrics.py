@@ -60,8 +60,10 @@ def test_feet_smoothness_energy():
     assert np.isclose(r["e_feet"][0], 2 * 1.0 / (2 + 1))
     # second differences: 0.1, 0.1, 0.1 rad at steps 2, 3, 4 -> (0.01 * 180 / pi) each
     assert np.isclose(r["e_smth"][0], 0.01 * 180 / np.pi)
-    # energy |qdot| |tau| dt summed over 2 joints, per pre-standing step
-    assert np.isclose(r["e_engy"][0], 2 * 1.0 * 0.02)
+    # energy |qdot| |tau| dt over 2 joints, summed over the pre-standing steps (HoST's code sums;
+    # the mean per step it replaced was 0.04 here)
+    # the pre-standing steps are the first three (stood is set at the end of step 2)
+    assert np.isclose(r["e_engy"][0], 3 * 2 * 1.0 * 0.02)
 
 
 def test_summary_over_successes():

@@ -80,6 +80,10 @@ class PPOConfig:
     cost_beta: tuple[float, ...] = (0.01, 0.01)
     use_costs: bool = True              # False: costs ignored (beta = 0), still logged
     teacher_student: bool = True
+    # the critics also see the privileged critic state s_t (height map, base height and
+    # velocity): an asymmetric actor-critic. False: proprioception o_t only, as the paper's "w/o
+    # T-S" (a standard actor-critic)
+    privileged_critic: bool = True
     latent_dim: int = 12
     student_epochs: int = 5             # encoder MSE epochs after each PPO update
     student_lr: float = 1e-3

@@ -60,6 +60,25 @@ def drop_latent_inputs(state: dict, latent_dim: int, z_mean: torch.Tensor) -> di
     return out
 
 
+def drop_critic_inputs(state: dict, c_mean: torch.Tensor) -> dict:
+    """The weights of an ActorCritic without a latent for critics that see o_t only
+    (`privileged_critic=False`), from one whose critics also saw s_t (inputs [s_t, o_t]): each
+    critic's first layer loses its s_t columns and takes their mean contribution W_s E[s_t] into
+    its bias, as `drop_latent_inputs` does for z. c_mean: E[s_t] as the source's critics saw it
+    (normalized). Other entries are returned as they are."""
+    firsts = _first_layer_weights(state, ("critic.", "critics."))
+    width = len(c_mean)
+    if not firsts or "actor.0.weight" not in state or \
+            state[firsts[0]].shape[1] != width + state["actor.0.weight"].shape[1]:
+        return state
+    out = {k: v for k, v in state.items() if not k.startswith("norm.critic.")}
+    for f in (k[:-len(".weight")] for k in firsts):
+        w, b = state[f + ".weight"], state[f + ".bias"]
+        out[f + ".weight"] = w[:, width:].clone()
+        out[f + ".bias"] = b + w[:, :width] @ c_mean.to(w.dtype)
+    return out
+
+
 def widen_critic_inputs(state: dict, own: dict, latent_dim: int) -> dict:
     """The weights of an ActorCritic whose critic state s_t gained trailing inputs (e.g. the
     assist wrench with `assist_observed="critic"`), from one trained without them: each
@@ -94,15 +113,16 @@ class ActorCritic(nn.Module):
     (x_t) for teacher envs and the student encoder E_s (history) for student envs, routed by
     each sample's env-group flag `is_student`.
 
-    Without teacher-student the actor sees o_t only and the critics o_t (+ s_t if given).
+    Without teacher-student the actor sees o_t only and the critics o_t (+ s_t if given and
+    privileged_critic).
     `num_values` critics share inputs: reward critic(s) first, then one per cost."""
 
     def __init__(self, dims: dict, action_dim: int, hidden, enc_hidden, num_values: int,
                  teacher_student: bool, latent_dim: int, init_std: float, min_std: float,
-                 normalize: bool, shared_critic: bool = False):
+                 normalize: bool, shared_critic: bool = False, privileged_critic: bool = True):
         super().__init__()
         self.ts = teacher_student and "teacher" in dims
-        self.has_critic_obs = "critic" in dims
+        self.has_critic_obs = privileged_critic and "critic" in dims
         self.latent = latent_dim if self.ts else 0
         self.norm = nn.ModuleDict({k: (Normalizer(d) if normalize else nn.Identity())
                                    for k, d in dims.items() if k != "history"})

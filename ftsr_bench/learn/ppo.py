@@ -25,7 +25,7 @@ from gymnasium.spaces import Box
 from gymnasium.vector import AutoresetMode
 
 from .config import NETWORK_PRESETS, PPOConfig
-from .networks import ActorCritic, Normalizer, drop_latent_inputs, mlp, widen_critic_inputs
+from .networks import ActorCritic, Normalizer, drop_critic_inputs, drop_latent_inputs, mlp, widen_critic_inputs
 
 
 HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
@@ -87,7 +87,7 @@ class PPO:
         self.policy = ActorCritic(self.dims, self.action_dim, hidden, enc_hidden,
                                   self.num_reward_heads + self.num_costs, cfg.teacher_student,
                                   cfg.latent_dim, cfg.init_std, cfg.min_std, cfg.normalize_obs,
-                                  cfg.shared_critic).to(self.device)
+                                  cfg.shared_critic, cfg.privileged_critic).to(self.device)
         # E_s has its own optimizer (Algorithm 1: MSE epochs after the PPO update); lists, not
         # sets, so the parameter order (and so a resumed optimizer state) is deterministic
         student = list(self.policy.student_encoder.parameters()) if self.policy.ts else []
@@ -484,6 +484,15 @@ class PPO:
             x = norm(x)
         return enc(x).mean(0)
 
+    def _source_critic_mean(self, src):
+        """E[s_t] over this env's current critic states, normalized as the source's critics saw it."""
+        x = self.obs["critic"].cpu()
+        if "norm.critic.mean" in src:
+            norm = Normalizer(self.dims["critic"])
+            norm.load_state_dict(_sub_state(src, "norm.critic."))
+            x = norm(x)
+        return x.mean(0)
+
     def load_state_dict(self, d, weights_only_policy: bool = False):
         if weights_only_policy:
             # warm start: every matching tensor is taken (a critic state with new trailing inputs
@@ -493,6 +502,8 @@ class PPO:
             src = d["policy"]
             if not self.policy.ts and "teacher_encoder.0.weight" in src:
                 src = drop_latent_inputs(src, int(d["ppo_config"]["latent_dim"]), self._source_latent_mean(d))
+            if not self.policy.has_critic_obs and "critic" in self.obs:   # a standard actor-critic's critics
+                src = drop_critic_inputs(src, self._source_critic_mean(src))
             src = widen_critic_inputs(src, own, self.policy.latent)
             take = {k: v for k, v in src.items() if k in own and own[k].shape == v.shape}
             own.update(take)
