@@ -87,18 +87,81 @@ class FallRecoveryVectorEnv(VectorEnv):
         self.task.backend.close()
 
 
-def make_env(robot="wheeled_biped", backend="mujoco", terrain="flat", num_envs=64, seed=0, render_mode=None, **kw):
-    """Gymnasium VectorEnv of the fall-recovery task; render_mode: None or "rgb_array"; extra
-    keywords go to `TaskConfig`."""
-    return FallRecoveryVectorEnv(TaskConfig(robot=robot, backend=backend, terrain=terrain,
-                                            num_envs=num_envs, seed=seed, **kw), render_mode=render_mode)
+class FallRecoveryEnv(gym.Env):
+    """One env of the task as a plain `gymnasium.Env` (`gymnasium.make("ftsr_bench/FallRecovery-v0")`):
+    observation o_t (31,) for the wheeled biped, action (8,) in [-4, 4], reward the stage's
+    Table II sum; `terminated` on lying idle past idle_s, `truncated` at the episode's end. The
+    task resets itself at an episode's end; `step` returns the final observation, and the next
+    `reset` starts the fresh episode. `info` carries the observation groups as `make_env`'s."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
+
+    def __init__(self, render_mode=None, **kw):
+        self.vec = make_env(num_envs=1, render_mode=render_mode, **kw)
+        self.render_mode = render_mode
+        self.observation_space = self.vec.single_observation_space
+        self.action_space = self.vec.single_action_space
+        self._pending = None   # the reset the task already did at the last episode's end
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self._pending = None
+        obs, info = self.vec.reset(seed=seed)
+        return obs[0], {k: v for k, v in info.items() if k != "is_student"}
+
+    def step(self, action):
+        obs, reward, term, trunc, info = self.vec.step(np.asarray(action, dtype=np.float64)[None])
+        if term[0] or trunc[0]:
+            obs = info["final_obs"][0][None]
+        return obs[0], float(reward[0]), bool(term[0]), bool(trunc[0]), {k: info[k] for k in ("stage", "height")}
+
+    def render(self):
+        return self.vec.render()
+
+    def close(self):
+        self.vec.close()
+
+
+def make_env(robot="wheeled_biped", backend="mujoco", terrain="flat", num_envs=64, seed=0, render_mode=None,
+             assist="guidance", **task_settings):
+    """The fall-recovery task as a Gymnasium `VectorEnv` of `num_envs` robots.
+
+    The assist is on by default (`assist="guidance"`: Eq. 4's force and torque at the base, at
+    the paper's time factor s = 1 until a learner lowers it), so zero actions float the robot to
+    about 0.6 m; `assist="none"` is the task without help, as the evaluation protocol runs it
+    (`"curriculum"`: HoST's force curriculum).
+
+    robot: "wheeled_biped" or "g1_23dof"; backend: "mujoco" or "pybullet" (G1: MuJoCo only);
+    terrain: "flat", "slope", "steps", "discrete", "rough", "mixed", or types joined by "+";
+    seed: terrain, resets and domain randomization; render_mode: None or "rgb_array" (env 0's
+    camera). Any other keyword is a `TaskConfig` field (e.g. `pose="back"`, `randomize=False`,
+    `episode_s=10.0`), validated there. Observations: `o_t` as the vector observation; `info`
+    holds every group (`groups`: policy, teacher, critic, history), `is_student`, `costs`,
+    per-term rewards (`terms`) and `stage`. Autoreset is SAME_STEP: a finished env is reset
+    inside `step`, its last observation in `info["final_obs"]`.
+
+        env = ftsr_bench.make_env(backend="pybullet", num_envs=16, assist="none")
+        obs, info = env.reset(seed=0)
+        obs, reward, terminated, truncated, info = env.step(np.zeros((16, 8)))
+    """
+    return FallRecoveryVectorEnv(TaskConfig(robot=robot, backend=backend, terrain=terrain, num_envs=num_envs,
+                                            seed=seed, assist=assist, **task_settings), render_mode=render_mode)
 
 
 def make_parallel_env(robot="wheeled_biped", backend="mujoco", terrain="flat", num_envs=8, seed=0, render_mode=None,
-                      **kw):
-    """PettingZoo ParallelEnv of the task (agents teacher_<i>, student_<j>); render_mode: None or
-    "rgb_array"; extra keywords go to `TaskConfig`."""
+                      assist="guidance", **task_settings):
+    """The task as a PettingZoo `ParallelEnv`: agents `teacher_<i>` (observation [o_t, x_t]) and
+    `student_<j>` (the last H o_t), 3:1. The assist is on by default as in `make_env`
+    (`assist="none"` turns it off); the other arguments are `make_env`'s."""
     from .parallel import FallRecoveryParallelEnv
-    return FallRecoveryParallelEnv(TaskConfig(robot=robot, backend=backend, terrain=terrain,
-                                              num_envs=num_envs, seed=seed, **kw), render_mode=render_mode)
+    return FallRecoveryParallelEnv(TaskConfig(robot=robot, backend=backend, terrain=terrain, num_envs=num_envs,
+                                              seed=seed, assist=assist, **task_settings), render_mode=render_mode)
 
+
+def register() -> None:
+    """`ftsr_bench/FallRecovery-v0` in Gymnasium's registry: `gymnasium.make` gives one env
+    (FallRecoveryEnv), `gymnasium.make_vec(..., num_envs=N, vectorization_mode="vector_entry_point")`
+    the batched one (make_env); keywords as `make_env`'s."""
+    if "ftsr_bench/FallRecovery-v0" not in gym.registry:
+        gym.register("ftsr_bench/FallRecovery-v0", entry_point="ftsr_bench.envs:FallRecoveryEnv",
+                     vector_entry_point="ftsr_bench.envs:make_env", disable_env_checker=True)
