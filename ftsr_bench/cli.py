@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 from pathlib import Path
@@ -208,7 +207,7 @@ def build_parser():
                    help="contact restitution from the DR table's e ~ U(0.3, 1.0): average = e / 2 as the "
                         "paper's IsaacGym (default); robot = e itself (PyBullet: up to perfectly elastic)")
     e.add_argument("--json", type=_file_path("json"), default=None, metavar="PATH",
-                   help="also write the result (printed as JSON) to this file")
+                   help="also write the whole result as JSON to this file (stdout shows a table)")
 
     r = sub.add_parser("render", help="render a recovery video (WebM)")
     r.add_argument("--checkpoint", default=None,
@@ -328,9 +327,11 @@ def _dispatch(args):
                                   pose=args.pose, command=args.command, num_envs=args.num_envs,
                                   standing=args.standing, friction_combine=args.friction_combine,
                                   restitution_combine=args.restitution_combine)
-        print(json.dumps(res, indent=1))
+        from .evaluate import format_result
+        print(format_result(res))
         if args.json:
             write_json(args.json, res)
+            print(f"wrote {args.json}")
         return 0
     if args.cmd == "bench-sim":
         from .bench import bench_sim, format_table

@@ -184,6 +184,28 @@ def evaluate(ac, task_cfg: TaskConfig, backend, terrain, episodes, seed, pose=No
     return out
 
 
+def format_result(res: dict) -> str:
+    """`ftsr-bench eval`'s result as a short table for people (the JSON has every key)."""
+    def num(v, unit="", digits=2):
+        return "-" if v is None else f"{v:.{digits}f}{unit}"
+    lines = [f"{res.get('checkpoint', '')}  ({res.get('method', '')}, iteration {res.get('iteration', '')})",
+             f"{res['backend']} {res['terrain']}, {res['episodes']} episodes, seed {res['seed']}, "
+             f"{res['start']} start, no assist",
+             "", f"success            {res['success_rate']:5.1f} %"]
+    for p, v in res.get("per_pose_success", {}).items():
+        lines.append(f"  from {p:<12} {v:5.1f} %")
+    for level, v in res.get("per_level_success", {}).items():
+        lines.append(f"  on level {level:<8} {v:5.1f} %")
+    lines += [f"rose / fell after  {num(res.get('rose_rate'), ' %', 1)} / {num(res.get('fell_after_rising_rate'), ' %', 1)}",
+              f"E_feet             {num(res['e_feet'], ' cm^2')}   (over the successful episodes)",
+              f"E_smth             {num(res['e_smth'])}",
+              f"E_engy             {num(res['e_engy'], ' J')}"]
+    if res.get("sim_failures"):
+        lines.append(f"simulator blow-ups {res['sim_failures']} (in {res['episodes_with_sim_failure']} episodes, "
+                     "counted as failures)")
+    return "\n".join(lines)
+
+
 def evaluate_checkpoint(path, backend="mujoco", terrain="flat", episodes=200, seed=12345, pose=None,
                         command=None, num_envs=200, randomize=True, standing=False, friction_combine=EVAL_FRICTION_COMBINE,
                         restitution_combine=EVAL_RESTITUTION_COMBINE):

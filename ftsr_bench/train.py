@@ -393,6 +393,10 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
             logger.close()
         log(f"trained {method.name} for {learner.iteration} iterations "
             f"({learner.total_steps} env steps) in {time.time() - start:.0f} s -> {out}")
+        log(f"  checkpoints {out / 'checkpoint_last.pt'} (kept: {out / 'checkpoint_NNNNN.pt'}); logs "
+            f"{out / 'progress.csv'}" + (f", {out / 'eval.csv'}" if eval_every else "")
+            + f"; TensorBoard {out / 'tb'}; settings {out / 'config.json'} (a recipe: --config)")
+        log(f"  evaluate: ftsr-bench eval --checkpoint {out / 'checkpoint_last.pt'} --episodes 200 --seed 777")
         return learner
 
 

@@ -50,7 +50,7 @@ def test_render_and_pybullet_eval_print_nothing_on_stderr(tmp_path):
     r = subprocess.run([str(script), "eval", "--checkpoint", "checkpoints/ftsr_wheeled_biped.pt", "--backend",
                         "pybullet", "--episodes", "4", "--num-envs", "4"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0 and r.stderr == "", r.stderr
-    assert json.loads(r.stdout)["episodes"] == 4
+    assert "pybullet flat, 4 episodes" in r.stdout and "success" in r.stdout and "from back" in r.stdout
 
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
