@@ -135,7 +135,7 @@ class TaskConfig:
     # pose's smoothed training success was 0.06-0.31 at s 0.13-0.33 (iterations 900-1,200); when
     # the other three reached 83-91 %, s fell from 0.13 to 0.04 within 25 iterations, and the
     # front's success went to 0 and stayed there to 2,500. Split at 0.2 (iteration 1,095) the
-    # front kept s 0.2-0.28, rose at ~1,300, and the run met the 60-minute bar (README, "The
+    # front kept s 0.2-0.28, rose at ~1,300, and the run met the 60-minute bar (docs/results.md, "The
     # 60-minute bar"). None = never split (per pose from the start is assist_per_pose)
     assist_split_below: float | None = training_only(None)
     # training: motor headroom as part of the help. Each assisted episode's motors get their
@@ -208,7 +208,7 @@ class TaskConfig:
         if self.backend not in TASK_BACKENDS[self.robot]:
             raise ValueError(f"backend {self.backend!r} is not valid for robot {self.robot!r}; valid choices: "
                              f"{', '.join(TASK_BACKENDS[self.robot])} (PyBullet has no joint armature, and G1's "
-                             "light links are unstable there under HoST's gains; README, \"G1\")")
+                             "light links are unstable there under HoST's gains; docs/results.md, \"G1\")")
         try:
             terrain_types(self.terrain)
         except ValueError:

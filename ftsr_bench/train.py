@@ -179,7 +179,7 @@ class PeriodicEval:
     Training statistics do not show it: the assisted population can look steady while the
     unassisted deterministic policy collapses. Why another backend: the two can disagree from
     one checkpoint to the next (a MuJoCo-trained run read 94.5 % on the MuJoCo protocol at
-    iteration 2,200 and 3 % in PyBullet, where it had read 94.5 % at 2,100; README, "The
+    iteration 2,200 and 3 % in PyBullet, where it had read 94.5 % at 2,100; docs/results.md, "The
     60-minute bar")."""
 
     FIELDS = ("iteration", "total_steps", "train_minutes", "success_rate", *POSES, "terrain", "backend",
@@ -315,7 +315,7 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
         env, learner = build(method, task_cfg, ppo_cfg, seed)
         if ppo_cfg.update_precision == "bfloat16" and cpu_bf16_matmul() is False:
             log("warning: update_precision bfloat16 on a CPU without " + " / ".join(BF16_CPU_FLAGS)
-                + ": the update runs ~4x slower than float32 here (README, \"Learner timing\")")
+                + ": the update runs ~4x slower than float32 here (docs/results.md, \"Learner timing\")")
         if resuming:
             learner.load_state_dict(d["state"])
             if "env_state" in d.get("extra", {}) and hasattr(env.task, "load_full_state"):
@@ -339,7 +339,7 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
             if ppo_cfg.learning_rate > WARM_START_LR_WARN:
                 log(f"warning: initial learning rate {ppo_cfg.learning_rate:g} on a warm start: a fresh Adam's first "
                     f"steps moved such a policy by a KL of ~2.5 in the first update (walking start, std 0.3; ~280 "
-                    f"for a trained policy at std 0.08); --learning-rate 1e-4 kept it at ~0.02 (README, \"Decisions\")")
+                    f"for a trained policy at std 0.08); ppo.learning_rate=1e-4 kept it at ~0.02 (docs/deviations.md)")
         # what the configs do not hold (the warm start, its std, the budget, the evaluation) goes in
         # the run record, so that the folder alone says how its run was made
         record = run_record(iterations, seed, None if resuming else init_from, None if resuming else reset_std,

@@ -2,7 +2,7 @@
 code-executing checkpoints, simulator blow-ups, non-finite weights, PyBullet workers however
 their caller was started and however they die, two writers into one folder.
 
-What is guaranteed (README, "Bad input and faults"): nothing already written is lost, every
+What is guaranteed (README, "Bad input and faults"; docs/commands.md): nothing already written is lost, every
 failure ends with one line that names the path or value and the cause, and a rerun or resume
 continues exactly.
 """

@@ -119,12 +119,12 @@ SHIPPED_VIDEO_SECONDS = {f"{kind}_{pose}_{backend}.webm": secs for kind, secs_by
 SHIPPED_VIDEO_SECONDS.update({f"walk_pretrain_standing_{b}.webm": 4 for b in ("mujoco", "pybullet")})
 
 
-def test_shipped_videos_are_the_readme_s():
-    """Every file in videos/ is listed in the README's videos section and decodes as stated
-    there: VP9 WebM, 320x240, 25 fps, its length in seconds, and no blank frame."""
+def test_shipped_videos_are_the_documented_ones():
+    """Every file in videos/ is listed in the videos section of docs/results.md and decodes as
+    stated there: VP9 WebM, 320x240, 25 fps, its length in seconds, and no blank frame."""
     root = Path(__file__).resolve().parents[1]
     assert sorted(p.name for p in (root / "videos").glob("*.webm")) == sorted(SHIPPED_VIDEO_SECONDS)
-    section = (root / "README.md").read_text().split("### Videos")[1].split("\n### ")[0]
+    section = (root / "docs" / "results.md").read_text().split("## Videos")[1].split("\n## ")[0]
     assert section.startswith(" (`videos/`, VP9 WebM, 320x240)"), section[:60]
     for name, secs in SHIPPED_VIDEO_SECONDS.items():
         kind, pose, backend = name.removesuffix(".webm").rsplit("_", 2)
@@ -506,7 +506,7 @@ def test_a_proprioception_only_method_starts_from_a_shipped_checkpoint(tmp_path)
 
 def test_a_warm_start_at_the_default_learning_rate_is_warned_about(tmp_path):
     """--init-from with the preset's initial learning rate (1e-3) logs the measured first-update
-    KL and the remedy; with --learning-rate 1e-4 no warning."""
+    KL and the remedy; with ppo.learning_rate=1e-4 no warning."""
     import dataclasses
     import baselines
     from ftsr_bench.train import WARM_START_LR_WARN, configs_for, train
@@ -520,7 +520,7 @@ def test_a_warm_start_at_the_default_learning_rate_is_warned_about(tmp_path):
         hits = [ln for ln in lines if ln.startswith("warning: initial learning rate")]
         assert bool(hits) == warned, (lr, lines)
         if warned:
-            assert f"{lr:g}" in hits[0] and "--learning-rate 1e-4" in hits[0]
+            assert f"{lr:g}" in hits[0] and "ppo.learning_rate=1e-4" in hits[0]
 
 
 def test_reset_std_sets_each_joints_exploration_from_one_or_per_joint_values(tmp_path):

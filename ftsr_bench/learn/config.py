@@ -17,7 +17,7 @@ SYMMETRIES = ("none", "augment")
 def cpu_bf16_matmul(cpuinfo: str | None = None) -> bool | None:
     """Whether this CPU multiplies bf16 natively (one of `BF16_CPU_FLAGS` in /proc/cpuinfo's
     flags); None where that cannot be read. Without them torch converts, and a bf16 update
-    measured ~4x slower than float32 (README, "Learner timing")."""
+    measured ~4x slower than float32 (docs/results.md, "Learner timing")."""
     if cpuinfo is None:
         try:
             with open("/proc/cpuinfo") as f:
@@ -51,7 +51,7 @@ class PPOConfig:
     desired_kl: float = 0.01
     # the target while the task's help is off (s = 0; from the start for methods without force
     # guidance); None: desired_kl throughout. Why: with the help off, a 0.02 target swung the
-    # deterministic policy by 30-70 points between checkpoints and 0.005 held it (README, "The
+    # deterministic policy by 30-70 points between checkpoints and 0.005 held it (docs/results.md, "The
     # 60-minute bar")
     desired_kl_unassisted: float | None = None
     lr_min: float = 1e-5
