@@ -27,12 +27,18 @@ def _writer(path: Path, width: int, height: int):
 
 
 def _overlay(img, lines):
+    """Text lines at the top left, white on a dark outline, sized to the frame (legible from
+    64 to 1,920 pixels wide)."""
     import cv2
     img = np.ascontiguousarray(img)
+    scale = max(0.35, img.shape[1] / 900)
+    step, thick = int(round(32 * scale)), max(1, int(round(1.5 * scale)))
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    width = max(cv2.getTextSize(t, font, scale, thick)[0][0] for t in lines) + 16
+    box = img[:step * len(lines) + step // 2, :width]
+    box[:] = (box * 0.45).astype(img.dtype)   # a dark band behind the text
     for i, text in enumerate(lines):
-        y = 18 + 18 * i
-        cv2.putText(img, text, (8, y), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 3, cv2.LINE_AA)
-        cv2.putText(img, text, (8, y), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
+        cv2.putText(img, text, (8, step + step * i), font, scale, (255, 255, 255), thick, cv2.LINE_AA)
     return img
 
 
@@ -70,11 +76,12 @@ def episode_frames(checkpoint, backend, pose, robot=None, terrain="flat", second
     Eq. 4's force guidance at this fixed s instead (to look at what a policy does while
     assisted). level: the difficulty row of a one-type terrain the robot starts on (1 =
     easiest; slope 4 = 20 deg)."""
-    ac, method = None, "passive (zero action)"
+    ac, method, source = None, "passive (zero action)", "no policy"
     if checkpoint is not None:
         from .evaluate import eval_config, policy_from_checkpoint, with_fixed_assist
         ac, task_cfg, _, d = policy_from_checkpoint(checkpoint)
         method = d["method"]
+        source = f"{Path(checkpoint).name} (it {int(d['state'].get('iteration', 0))})"
         if robot is not None and robot != task_cfg.robot:   # it was overridden without a word
             raise ValueError(f"checkpoint {str(checkpoint)!r} is a {task_cfg.robot!r} policy, not one of robot "
                              f"{robot!r}; valid: --robot {task_cfg.robot} or no --robot")
@@ -103,7 +110,7 @@ def episode_frames(checkpoint, backend, pose, robot=None, terrain="flat", second
             if k % 2 == 0:
                 img = task.backend.render(env, width, height)
                 start = "standing start" if cfg.standing_reset else f"pose={pose}"
-                frames.append(_overlay(img, [label or f"{method}", f"{backend}  {start}  {ground}",
+                frames.append(_overlay(img, [label or f"{method}  {source}", f"{backend}  {start}  {ground}  seed {seed}",
                                              f"t={(k + 1) * 0.02:4.2f}s  h={task.height[env]:.2f}m"]))
     finally:
         task.backend.close()

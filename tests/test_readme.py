@@ -59,6 +59,11 @@ def test_each_readme_command_runs(command, tmp_path):
     r = subprocess.run([sys.executable, "-m", "ftsr_bench.cli", *args], capture_output=True, text=True,
                        timeout=600, cwd=ROOT)
     assert r.returncode == 0, (args, r.stderr[-2000:])
+    if args[0] == "demo":   # what the README says the demo writes
+        report = (tmp_path / "demo" / "report.md").read_text()
+        for name in ("recovery_back_mujoco.webm", "recovery_strip.png", "success_per_pose.png", "results.json"):
+            assert (tmp_path / "demo" / name).stat().st_size > 0, name
+        assert "ftsr_one_command_slope_s12.pt" in report and "](recovery_strip.png)" in report
 
 
 def test_the_readme_python_example_runs(tmp_path):
