@@ -11,6 +11,9 @@ One iteration (math in one place):
   clipped value loss:          L_V = E[max((V - R)^2, (V_old + clip(V - V_old, -eps, eps) - R)^2)]
   loss:                        L_pi + c_V sum_k L_V,k - c_H H[pi]  (+ a hook's auxiliary loss)
   adaptive learning rate:      closed-form Gaussian KL; KL > 2 kl* -> lr / 1.5, KL < kl*/2 -> lr * 1.5
+
+(~530 lines: the whole algorithm, collection to update with its state and warm start, kept in
+one module so that the maths above reads against one file.)
 """
 from __future__ import annotations
 
