@@ -71,3 +71,25 @@ def test_the_readme_python_example_runs(tmp_path):
     script.write_text(PYTHON[0].replace("range(500)", "range(50)"))
     r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert r.returncode == 0, r.stderr[-2000:]
+
+
+def test_method_md_names_code_that_exists():
+    """Every `ftsr_bench.…` name docs/method.md cites resolves to a module attribute."""
+    import importlib
+    text = (ROOT / "docs" / "method.md").read_text()
+    names = sorted(set(re.findall(r"`(ftsr_bench(?:\.\w+)+)`", text)))
+    assert len(names) >= 12
+    for name in names:
+        parts = name.split(".")
+        for cut in range(len(parts), 0, -1):
+            try:
+                obj = importlib.import_module(".".join(parts[:cut]))
+                break
+            except ImportError:
+                continue
+        for attr in parts[cut:]:
+            obj = getattr(obj, attr)   # AttributeError names a stale citation
+    for eq in range(1, 11):
+        assert f"| Eq. {eq} |" in text, eq
+    for table in ("I", "II", "III", "IV", "V"):
+        assert f"| Table {table} |" in text, table
