@@ -101,11 +101,9 @@ class FallRecoveryEnv(gym.Env):
         self.render_mode = render_mode
         self.observation_space = self.vec.single_observation_space
         self.action_space = self.vec.single_action_space
-        self._pending = None   # the reset the task already did at the last episode's end
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
-        self._pending = None
         obs, info = self.vec.reset(seed=seed)
         return obs[0], {k: v for k, v in info.items() if k != "is_student"}
 

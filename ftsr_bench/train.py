@@ -109,7 +109,7 @@ class Logger:
         full disk) prints a traceback and dies; its error is kept instead and raised by the next
         `log` as a one-line WriteError naming the events folder."""
         import threading
-        previous = threading.excepthook
+        previous = self._previous_excepthook = threading.excepthook
 
         def hook(args):
             frames = []
@@ -121,7 +121,7 @@ class Logger:
                 self.tb_error = args.exc_value
                 return
             previous(args)
-        threading.excepthook = hook
+        threading.excepthook = self._excepthook = hook
 
     def _truncate(self, start_iteration):
         """Drop rows logged after the checkpoint a resume starts from (they are re-run), so
@@ -168,6 +168,9 @@ class Logger:
                 self.tb.close()
             except Exception:  # noqa: BLE001 - a failed events flush is not the error to report
                 pass
+        import threading
+        if getattr(self, "_excepthook", None) is not None and threading.excepthook is self._excepthook:
+            threading.excepthook = self._previous_excepthook   # the writer's thread is done
 
 
 class PeriodicEval:
