@@ -25,7 +25,7 @@ from pathlib import Path
 
 from . import checkpoint
 from .atomic import write_json
-from .recipe import RecipeError, _overlay, check_key, coerce, parse_set, schema
+from .recipe import RecipeError, _apply, check_key, coerce, parse_set, schema
 
 
 def fork(src, out, sets) -> str:
@@ -42,8 +42,7 @@ def fork(src, out, sets) -> str:
             raise RecipeError(f"setting {k} is the run's, not the checkpoint's; valid: a task.* or ppo.* key "
                               "(give run settings to `train --resume`)")
         changes[k] = coerce(v, keys[k][0], k)
-    task_cfg = _overlay(task_cfg, {k: v for k, v in changes.items() if k.startswith("task.")}, "task.")
-    ppo_cfg = _overlay(ppo_cfg, {k: v for k, v in changes.items() if k.startswith("ppo.")}, "ppo.")
+    task_cfg, ppo_cfg = _apply(task_cfg, ppo_cfg, changes)
     if out.exists():
         raise RecipeError(f"out {str(out)!r} exists; valid: a path that does not exist yet")
     # built beside OUT and renamed into place: a failure leaves no half-made run to resume

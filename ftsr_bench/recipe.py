@@ -225,11 +225,10 @@ def coerce(value, hint, key):
 
 def closest(key: str, keys) -> str:
     near = difflib.get_close_matches(key, keys, n=3, cutoff=0.5)
-    if not near:   # the field name alone, in any section
-        leaf = key.rsplit(".", 1)[-1]
-        near = [k for k in keys if k.rsplit(".", 1)[-1] == leaf][:3] or \
-            difflib.get_close_matches(leaf, [k.rsplit(".", 1)[-1] for k in keys], n=3, cutoff=0.5)
-        near = [k for k in keys if k.rsplit(".", 1)[-1] in near][:3] if near and "." not in near[0] else near
+    if not near:   # a field name without its section, or in the wrong one: match the field alone
+        leaves = difflib.get_close_matches(key.rsplit(".", 1)[-1], {k.rsplit(".", 1)[-1] for k in keys},
+                                           n=3, cutoff=0.5)
+        near = [k for k in keys if k.rsplit(".", 1)[-1] in leaves][:3]
     return ", ".join(near) if near else "see `ftsr-bench config keys`"
 
 
@@ -315,9 +314,7 @@ def resolve(config: str | Path | None = None, sets=(), **everyday) -> Recipe:
     method_name = given.pop("method", "ftsr")
     if method_name not in baselines.METHODS:
         raise RecipeError(f"unknown method {method_name!r}; valid choices: {', '.join(baselines.METHODS)}")
-    for k in given:
-        check_key(k, keys)
-    values = {k: coerce(v, keys[k][0], k) for k, v in given.items()}
+    values = _checked(given, keys)
     if "ppo.network" in values and "ppo.shared_critic" not in values:   # as train.configs_for pairs them
         values["ppo.shared_critic"] = values["ppo.network"] == "cpu"
     run_kw = {k.split(".", 1)[1]: v for k, v in values.items() if k.startswith("run.")}
@@ -326,10 +323,21 @@ def resolve(config: str | Path | None = None, sets=(), **everyday) -> Recipe:
     base_task, base_ppo = configs_for(m, values.get("task.robot", "wheeled_biped"),
                                       values.get("task.backend", "mujoco"), values.get("task.terrain", "mixed"),
                                       values.get("task.num_envs", 512), run.iterations, run.seed)
-    task = _overlay(base_task, {k: v for k, v in values.items() if k.startswith("task.")}, "task.")
-    task = dataclasses.replace(task, seed=run.seed)
-    ppo = _overlay(base_ppo, {k: v for k, v in values.items() if k.startswith("ppo.")}, "ppo.")
-    return Recipe(method_name, run, task, ppo)
+    task, ppo = _apply(base_task, base_ppo, values)
+    return Recipe(method_name, run, dataclasses.replace(task, seed=run.seed), ppo)
+
+
+def _checked(given: dict, keys: dict) -> dict:
+    """`given` {dotted key: value} with every key checked and every value coerced to its type."""
+    for k in given:
+        check_key(k, keys)
+    return {k: coerce(v, keys[k][0], k) for k, v in given.items()}
+
+
+def _apply(task: TaskConfig, ppo: PPOConfig, values: dict):
+    """(task, ppo) with the task.* and ppo.* entries of checked `values` laid over them."""
+    return (_overlay(task, {k: v for k, v in values.items() if k.startswith("task.")}, "task."),
+            _overlay(ppo, {k: v for k, v in values.items() if k.startswith("ppo.")}, "ppo."))
 
 
 def _build(cls, kw, prefix):
@@ -372,15 +380,11 @@ def _overlay(obj, values: dict, prefix: str):
 def with_settings(task: TaskConfig, ppo: PPOConfig, settings: dict):
     """(task, ppo) with `settings` ({dotted key: value} of task.* and ppo.* keys) applied and
     validated, as --set would."""
-    keys = schema()
-    values = {}
-    for k, v in settings.items():
-        check_key(k, keys)
-        if not k.startswith(("task.", "ppo.")):
-            raise RecipeError(f"setting {k} is not a task or learner setting; valid: a task.* or ppo.* key")
-        values[k] = coerce(v, keys[k][0], k)
-    return (_overlay(task, {k: v for k, v in values.items() if k.startswith("task.")}, "task."),
-            _overlay(ppo, {k: v for k, v in values.items() if k.startswith("ppo.")}, "ppo."))
+    bad = next((k for k in settings if not k.startswith(("task.", "ppo."))), None)
+    if bad is not None:
+        check_key(bad, schema())   # an unknown key is named as such first
+        raise RecipeError(f"setting {bad} is not a task or learner setting; valid: a task.* or ppo.* key")
+    return _apply(task, ppo, _checked(settings, schema()))
 
 
 # -- writing ---------------------------------------------------------------------------------
