@@ -254,13 +254,14 @@ class EpisodeStatistics:
     and the unassisted (dropout) ones. Rise starts count in neither (they say nothing of the rise
     from lying)."""
 
-    BUFFERS = ("steps", "helped", "pose", "off")
+    BUFFERS = ("steps", "helped", "pose", "off", "off_pose")
 
     def __init__(self):
         self.steps = np.zeros(4)     # sum(h > h1), sum(h > h2), sum |F|, count
         self.helped = np.zeros(2)    # the assisted envs' sum(h > h2), count
         self.pose = np.zeros((len(POSES), 2))   # per pose: assisted episodes ended, of those successful
         self.off = np.zeros(2)       # the same for the unassisted (dropout) episodes, all poses
+        self.off_pose = np.zeros((len(POSES), 2))   # and per pose: when each pose first rises unaided
 
     def step(self, actuated, height, force, assist_on, h1, h2):
         self.steps += (np.sum(actuated & (height > h1)), np.sum(actuated & (height > h2)),
@@ -271,6 +272,7 @@ class EpisodeStatistics:
     def episode_end(self, poses, helped, rise, ok):
         off = ~helped & ~rise
         self.off += (off.sum(), (off & ok).sum())
+        np.add.at(self.off_pose, poses[off], np.stack([np.ones(int(off.sum())), ok[off]], -1))
         np.add.at(self.pose, poses[helped], np.stack([np.ones(int(helped.sum())), ok[helped]], -1))
 
     def summary(self) -> dict:
@@ -286,6 +288,8 @@ class EpisodeStatistics:
             out["assisted_episode_success"] = float(ep[1] / ep[0])
         if self.off[0] > 0:   # the training policy's unassisted success (assist dropout)
             out["unassisted_episode_success"] = float(self.off[1] / self.off[0])
+        for p, (n, k) in zip(POSES, self.off_pose):   # NaN where none of the pose ended (the CSV keeps the column)
+            out[f"unassisted_success/{p}"] = float(k / n) if n > 0 else float("nan")
         return out
 
     def clear(self):

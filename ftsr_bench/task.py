@@ -295,6 +295,7 @@ class FallRecoveryTask:
         self.episodes = EpisodeStatistics()
         self._stats, self._stats_helped = self.episodes.steps, self.episodes.helped
         self._ep_stats_pose, self._ep_stats_off = self.episodes.pose, self.episodes.off
+        self._ep_stats_off_pose = self.episodes.off_pose
         # the curricula's buffers under the task's names (the same arrays; checkpoints use them)
         self.pose_success, self.rise_bank = self.poses.success, self.rises.bank
         self.rise_start, self.rise_bin = self.rises.start, self.rises.bin
