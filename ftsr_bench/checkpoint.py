@@ -52,6 +52,8 @@ def _plain(x):
         return {f.name: _plain(getattr(x, f.name)) for f in dataclasses.fields(x)}
     if isinstance(x, (list, tuple)):
         return [_plain(v) for v in x]
+    if isinstance(x, dict):
+        return {k: _plain(v) for k, v in x.items()}
     return x
 
 
@@ -111,6 +113,18 @@ def save(path, method: str, task_cfg: TaskConfig, ppo_cfg: PPOConfig, learner_st
     outer = io.BytesIO()
     torch.save({"format": FORMAT, "sha256": hashlib.sha256(payload).hexdigest(), "payload": payload}, outer)
     write_bytes(path, outer.getvalue())
+
+
+PROJECT_ROOT = Path(__file__).resolve().parent.parent
+
+
+def locate(path) -> Path:
+    """`path` as given, or, when that does not exist and it is relative, under the project root
+    (a preset's warm start, e.g. checkpoints/walk_pretrain_wheeled_biped.pt, from any folder)."""
+    path = Path(path)
+    if not path.exists() and not path.is_absolute() and (PROJECT_ROOT / path).exists():
+        return PROJECT_ROOT / path
+    return path
 
 
 def load(path):

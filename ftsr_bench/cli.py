@@ -298,7 +298,7 @@ def train_from_args(args):
                  run.checkpoint_every, run.keep_every, progress=not args.no_progress, reset_std=run.reset_std,
                  eval_every=run.eval_every, eval_episodes=run.eval_episodes, eval_seed=run.eval_seed,
                  eval_terrain=run.eval_terrain, eval_backends=run.eval_backends,
-                 cli_args={k: v for k, v in vars(args).items() if k != "cmd"})
+                 cli_args={k: v for k, v in vars(args).items() if k != "cmd"}, stages=run.stages)
 
 
 def _dispatch(args):

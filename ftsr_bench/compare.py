@@ -35,17 +35,19 @@ def run_cell(cell: dict) -> dict:
     torch.set_num_threads(1)
     import baselines
     from .evaluate import evaluate_checkpoint
-    from .train import configs_for, train
+    from .recipe import resolve
+    from .train import train
     out = Path(cell["dir"])
     done = out / "result.json"
     if done.exists():
         return json.loads(done.read_text())
     m = baselines.get(cell["method"])
-    task_cfg, ppo_cfg = configs_for(m, cell["robot"], cell["backend"], cell["terrain"], cell["num_envs"],
-                                    cell["iterations"], cell["seed"])
-    train(m, task_cfg, ppo_cfg, cell["iterations"], out, cell["seed"], resume=True,
-          checkpoint_every=max(1, min(25, cell["iterations"])), keep_every=10 ** 9, progress=False,
-          log=lambda *a: None)
+    # the method's recipe (its warm start and stages included) at this cell's budget
+    r = resolve(method=cell["method"], robot=cell["robot"], backend=cell["backend"], terrain=cell["terrain"],
+                num_envs=cell["num_envs"], iterations=cell["iterations"], seed=cell["seed"])
+    train(m, r.task, r.ppo, cell["iterations"], out, cell["seed"], resume=True, init_from=r.run.init_from,
+          reset_std=r.run.reset_std, checkpoint_every=max(1, min(25, cell["iterations"])), keep_every=10 ** 9,
+          progress=False, log=lambda *a: None, stages=r.run.stages)
     ckpt = out / "checkpoint_last.pt"
     from .checkpoint import load
     d, trained, _ = load(ckpt)   # the budget it was trained with (a resume keeps the saved one)

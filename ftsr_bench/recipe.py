@@ -41,6 +41,57 @@ from .force import ForceCurriculumConfig, ForceGuidanceConfig
 from .learn.config import PPOConfig
 
 
+# the run settings a stage may change (the others are the run's as a whole)
+STAGE_RUN_KEYS = ("run.eval_terrain", "run.eval_backends")
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One more stage of the same run: from iteration `from_iteration` on, the run goes on with
+    `settings` ({dotted key: value} of task.* and ppo.* settings, and run.eval_terrain /
+    run.eval_backends) laid over the configuration of the stage before, from the weights reached
+    there. Like a warm start, the stage's learner gets a fresh optimizer at its
+    `ppo.learning_rate` and its task a fresh help schedule and curricula; the iteration count, the
+    env steps and the training clock go on. E.g. the terrain of the paper's table once the help
+    is off on flat ground:
+
+        [[run.stages]]
+        from_iteration = 2100
+        settings = {"task.terrain" = "slope+steps", "task.force.adapt_start" = 0.0}
+    """
+    from_iteration: int
+    settings: dict
+
+    def __post_init__(self):
+        if not (isinstance(self.from_iteration, numbers.Integral) and not isinstance(self.from_iteration, bool)
+                and self.from_iteration >= 1):
+            raise ValueError(f"run.stages: from_iteration = {self.from_iteration!r} is not valid; valid: an integer >= 1")
+        if not isinstance(self.settings, dict) or not self.settings:
+            raise ValueError(f"run.stages: settings = {self.settings!r} is not valid; valid: a table of one or more "
+                             "dotted settings, e.g. {\"task.terrain\" = \"slope\"}")
+        keys = schema()
+        flat = flatten(self.settings)
+        for k in flat:
+            check_key(k, keys)
+            if k.startswith("run.") and k not in STAGE_RUN_KEYS:
+                raise RecipeError(f"run.stages: setting {k} is the whole run's; valid in a stage: task.* and ppo.* "
+                                  f"keys, {', '.join(STAGE_RUN_KEYS)}")
+        object.__setattr__(self, "from_iteration", int(self.from_iteration))
+        object.__setattr__(self, "settings", {k: coerce(v, keys[k][0], k) for k, v in flat.items()})
+
+    def learner_settings(self) -> dict:
+        return {k: v for k, v in self.settings.items() if not k.startswith("run.")}
+
+
+def stage_configs(task, ppo, stages) -> tuple:
+    """(task, ppo, {run key: value}) of a run after `stages` (each laid over the one before)."""
+    run = {}
+    for st in stages:
+        task, ppo = with_settings(task, ppo, st.learner_settings())
+        run.update({k: v for k, v in st.settings.items() if k.startswith("run.")})
+    return task, ppo, run
+
+
 @dataclass(frozen=True)
 class RunConfig:
     """What a run does with its task and learner: how long, from where, what it keeps and
@@ -56,6 +107,7 @@ class RunConfig:
     eval_seed: int = 1234                 # their seed (the same episodes each time)
     eval_terrain: str = "flat"            # their terrain
     eval_backends: tuple[str, ...] | None = None   # their backends (None: the training backend)
+    stages: tuple[Stage, ...] = ()        # more stages of the same run, in order (Stage)
 
     def __post_init__(self):
         from backends import BACKENDS
@@ -82,6 +134,9 @@ class RunConfig:
         eb = self.eval_backends
         check(eb is None or (len(eb) > 0 and set(eb) <= set(BACKENDS) and len(set(eb)) == len(eb)),
               "eval_backends", f"none, or distinct names among {', '.join(BACKENDS)}")
+        starts = [st.from_iteration for st in self.stages]
+        check(all(isinstance(st, Stage) for st in self.stages) and starts == sorted(set(starts)), "stages",
+              "stages in order of distinct from_iteration")
 
 
 SECTIONS = {"run": RunConfig, "task": TaskConfig, "ppo": PPOConfig}
@@ -139,7 +194,7 @@ def _hints(cls):
     import ftsr_bench.config
     import ftsr_bench.force
     import ftsr_bench.learn.config
-    ns = {**vars(ftsr_bench.config), **vars(ftsr_bench.force), **vars(ftsr_bench.learn.config)}
+    ns = {**vars(ftsr_bench.config), **vars(ftsr_bench.force), **vars(ftsr_bench.learn.config), "Stage": Stage}
     return typing.get_type_hints(cls, globalns=ns)
 
 
@@ -172,7 +227,8 @@ def describe_type(hint) -> str:
         if len(args) == 2 and args[1] is Ellipsis:
             return f"a list of {describe_type(args[0])}"
         return f"a list of {len(args)} ({', '.join(describe_type(a) for a in args)})"
-    return {bool: "true/false", int: "an integer", float: "a number", str: "a string"}.get(hint, str(hint))
+    return {bool: "true/false", int: "an integer", float: "a number", str: "a string",
+            Stage: "a table {from_iteration = N, settings = {KEY = VALUE, ...}}"}.get(hint, str(hint))
 
 
 def coerce(value, hint, key):
@@ -202,6 +258,16 @@ def coerce(value, hint, key):
         if len(value) != len(args):
             fail()
         return tuple(coerce(v, a, key) for v, a in zip(value, args))
+    if hint is Stage:
+        if isinstance(value, Stage):
+            return value
+        if not isinstance(value, dict) or set(value) != {"from_iteration", "settings"}:
+            raise RecipeError(f"setting {key}: {value!r} is not valid; valid: a table with from_iteration and "
+                              "settings")
+        try:
+            return Stage(value["from_iteration"], value["settings"])
+        except (ValueError, TypeError) as e:
+            raise RecipeError(_dotted(str(e), "")) from None
     if hint is bool:
         if isinstance(value, bool):
             return value
@@ -271,6 +337,8 @@ def read_file(path) -> dict:
     flat = {k: v for k, v in flatten(data).items()
             if k != "task.seed" and not any(k == r or k.startswith(r + ".") for r in RECORD_ONLY)}
     flat = drop_removed(flat, where=f"recipe {str(path)!r}")
+    if path.suffix == ".json" and isinstance(data.get("run"), dict):   # a run record: its run had the stages it lists
+        flat.setdefault("run.stages", [])
     if method is not None:
         flat["method"] = method
     return flat
@@ -314,17 +382,23 @@ def resolve(config: str | Path | None = None, sets=(), **everyday) -> Recipe:
     method_name = given.pop("method", "ftsr")
     if method_name not in baselines.METHODS:
         raise RecipeError(f"unknown method {method_name!r}; valid choices: {', '.join(baselines.METHODS)}")
+    m = baselines.get(method_name)
+    # the preset's own run settings (its budget, warm start, stages) under those given
+    given = {**{k: v for k, v in m.settings.items() if k.startswith("run.")}, **given}
     values = _checked(given, keys)
     if "ppo.network" in values and "ppo.shared_critic" not in values:   # as train.configs_for pairs them
         values["ppo.shared_critic"] = values["ppo.network"] == "cpu"
     run_kw = {k.split(".", 1)[1]: v for k, v in values.items() if k.startswith("run.")}
     run = _build(RunConfig, run_kw, "run.")
-    m = baselines.get(method_name)
-    base_task, base_ppo = configs_for(m, values.get("task.robot", "wheeled_biped"),
-                                      values.get("task.backend", "mujoco"), values.get("task.terrain", "mixed"),
-                                      values.get("task.num_envs", 512), run.iterations, run.seed)
-    task, ppo = _apply(base_task, base_ppo, values)
-    return Recipe(method_name, run, dataclasses.replace(task, seed=run.seed), ppo)
+
+    def arg(key, default):   # given, else the preset's, else the default
+        return values.get(key, m.settings.get(key, default))
+    task, ppo = configs_for(m, arg("task.robot", "wheeled_biped"), arg("task.backend", "mujoco"),
+                            arg("task.terrain", "mixed"), arg("task.num_envs", 512), run.iterations, run.seed,
+                            {k: v for k, v in values.items() if k.startswith(("task.", "ppo."))})
+    task = dataclasses.replace(task, seed=run.seed)
+    stage_configs(task, ppo, run.stages)   # every stage's settings are valid where they apply
+    return Recipe(method_name, run, task, ppo)
 
 
 def _checked(given: dict, keys: dict) -> dict:
@@ -412,6 +486,8 @@ def _toml_value(v) -> str:
         return json.dumps(v)
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):   # an inline table (a stage); its dotted keys quoted
+        return "{" + ", ".join(f"{json.dumps(k)} = {_toml_value(x)}" for k, x in v.items()) + "}"
     raise TypeError(f"cannot write {v!r} as TOML")
 
 

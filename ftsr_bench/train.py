@@ -45,16 +45,17 @@ def configs_for(method, robot, backend, terrain, num_envs, iterations, seed, set
     curriculum = ForceCurriculumConfig(f_start=round(0.6 * mass * 9.81, 1), success_height=spec.success_height)
     task_kw = dict(robot=robot, backend=backend, terrain=terrain, num_envs=num_envs, seed=seed,
                    force=force, curriculum=curriculum, stagger_start=True)
-    task_kw.update({k[5:]: v for k, v in method.settings.items() if k.startswith("task.")})
     # exploration noise std 0.5 (x action scale 0.6 rad on the leg pitch joints): with 1.0 the
     # PD-driven joint accelerations made Table II's dof_acc term the largest of all; the CPU
     # preset shares one critic trunk between the reward and cost values
     ppo_kw = dict(network="cpu", init_std=0.5, shared_critic=True)
-    ppo_kw.update({k[4:]: v for k, v in method.settings.items() if k.startswith("ppo.")})
+    from .recipe import with_settings
+    # the preset's settings under this call's arguments; `settings` over both
+    preset = {k: v for k, v in method.settings.items()
+              if k.startswith(("task.", "ppo.")) and k[5:] not in task_kw}
     task, ppo = TaskConfig(**task_kw), PPOConfig(**ppo_kw)
-    if settings:
-        from .recipe import with_settings
-        task, ppo = with_settings(task, ppo, settings)
+    if preset or settings:   # at once: a setting may make another's value valid (rise_starts and terrain)
+        task, ppo = with_settings(task, ppo, {**preset, **(settings or {})})
     return task, ppo
 
 
@@ -256,7 +257,7 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
           init_from: str | None = None, checkpoint_every: int = 50, keep_every: int = 100,
           progress: bool = True, log=print, reset_std: float | tuple[float, ...] | None = None, eval_every: int = 0,
           eval_episodes: int = 100, eval_seed: int = 1234, eval_terrain: str = "flat",
-          eval_backends: tuple[str, ...] | None = None, cli_args: dict | None = None):
+          eval_backends: tuple[str, ...] | None = None, cli_args: dict | None = None, stages=()):
     """reset_std (with init_from): start the policy's exploration std at this value instead of
     the source's (the std is a trained parameter; a lower one makes training rollouts closer to
     the deterministic policy that is evaluated); one value for every joint or one per joint, in
@@ -264,7 +265,10 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
     current policy every that many iterations (`PeriodicEval`, `eval.csv`; its time is not
     counted as training time), on each of `eval_backends` (default: the training backend), e.g.
     ("mujoco", "pybullet") for the sim-to-sim figure over training. cli_args: the parsed flags
-    of `ftsr-bench train`, kept in config.json's run record (`run_record`)."""
+    of `ftsr-bench train`, kept in config.json's run record (`run_record`). stages: the run's
+    further stages (`recipe.Stage`): at each one's from_iteration the task and learner are built
+    anew with its settings and go on from the weights reached (checkpoints record how many stages
+    a run has entered, so a resume continues in the stage it was in)."""
     if eval_every < 0 or eval_episodes < 1:
         raise ValueError(f"eval_every {eval_every} / eval_episodes {eval_episodes}; valid: eval_every >= 0 "
                          "(0 = off), eval_episodes >= 1")
@@ -279,13 +283,14 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
     out = Path(out)
     last = out / "checkpoint_last.pt"
     resuming = resume and last.exists()   # resume-or-start: with no checkpoint yet, a fresh run
-    if resuming and reset_std is not None:
-        raise ValueError(f"reset_std {reset_std} does not apply to a resume (it continues the saved std "
-                         f"of {last}); valid: --reset-std S with --init-from CKPT and no --resume")
+    if resuming:   # the warm start and its std made the run's start; a resume continues the saved run
+        init_from = reset_std = None
     if reset_std is not None and not init_from:
         raise ValueError(f"reset_std {reset_std} needs init_from (a checkpoint to continue); valid: "
                          "--reset-std S together with --init-from CKPT")
     warm_start = None   # (dict, TaskConfig, PPOConfig) of init_from, read once
+    if init_from:
+        init_from = str(checkpoint.locate(init_from))
     if init_from and not resuming:
         warm_start = checkpoint.load(init_from)
         # the warm start takes every tensor whose shape matches: another robot's would fill some
@@ -304,8 +309,15 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
         remove_stale_temporaries(out)
         if resume and not resuming:   # said, so a mistyped --out does not pass unnoticed
             log(f"resume: no {last} yet, starting a fresh run")
+        from .recipe import stage_configs
+        entered = 0   # stages the run is in (a resume's checkpoint says)
         if resuming:
             d, saved_task, saved_ppo = checkpoint.load(last)
+            entered = int(d.get("extra", {}).get("stages_entered", 0))
+            if entered > len(stages):
+                raise ValueError(f"{last} is in stage {entered} of its run; the recipe given has {len(stages)} "
+                                 f"stage(s); valid: the run's recipe (--config {out / 'config.json'})")
+            task_cfg, ppo_cfg, _ = stage_configs(task_cfg, ppo_cfg, stages[:entered])
             if d["method"] != method.name:   # another learner's state does not load (torch's error said only that)
                 raise ValueError(f"{last} is a {d['method']!r} run; method {method.name!r} cannot resume it; valid: "
                                  f"--method {d['method']}, or another --out for a new run")
@@ -346,8 +358,8 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
         # what the configs do not hold (the warm start, its std, the budget, the evaluation) goes in
         # the run record, so that the folder alone says how its run was made
         record = run_record(iterations, seed, None if resuming else init_from, None if resuming else reset_std,
-                            checkpoint_every, keep_every, eval_every, eval_episodes, eval_seed, eval_terrain,
-                            eval_backends, cli_args)
+                            checkpoint_every, keep_every, eval_every, eval_episodes, eval_seed,
+                            eval_terrain, eval_backends, cli_args, stages)
         config = {"method": method.name, "task": checkpoint._plain(task_cfg), "ppo": checkpoint._plain(ppo_cfg),
                   "run": record, "resumes": []}
         if resuming:   # the first start's record stays; each resume adds its own
@@ -360,8 +372,13 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
             if "fork" in before:   # scripts/fork_run.py: the run this one branched from, and what changed
                 config["fork"] = before["fork"]
         logger = Logger(out, resume, learner.iteration)
-        evaluator = (PeriodicEval(out, method, task_cfg, eval_episodes, eval_seed, eval_terrain,
-                                  resume, learner.iteration, eval_backends) if eval_every else None)
+
+        def periodic_eval(task_cfg, resume):   # the evaluation of the stage the run is in
+            run_now = {"run.eval_terrain": eval_terrain, "run.eval_backends": eval_backends,
+                       **stage_configs(task_cfg, ppo_cfg, stages[:entered])[2]}
+            return (PeriodicEval(out, method, task_cfg, eval_episodes, eval_seed, run_now["run.eval_terrain"],
+                                 resume, learner.iteration, run_now["run.eval_backends"]) if eval_every else None)
+        evaluator = periodic_eval(task_cfg, resume)
         write_json(out / "config.json", config)   # after the logs were read: a resume that fails there adds nothing
         bar = None
         if progress:
@@ -371,6 +388,15 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
         start = time.time()
         try:
             while learner.iteration < iterations:
+                if entered < len(stages) and learner.iteration >= stages[entered].from_iteration:
+                    stage = stages[entered]
+                    task_cfg, ppo_cfg, _ = stage_configs(task_cfg, ppo_cfg, [stage])
+                    env, learner = next_stage(method, env, learner, task_cfg, ppo_cfg, seed)
+                    entered += 1
+                    evaluator = periodic_eval(task_cfg, True)
+                    log(f"stage {entered} from iteration {learner.iteration}: "
+                        + ", ".join(f"{k}={v!r}" for k, v in stage.settings.items()))
+                    continue
                 stats = learner.iterate()
                 it = learner.iteration
                 logger.log(it, stats)
@@ -383,8 +409,8 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
                     # the kept file first: a kill between the two leaves `last` before this
                     # iteration, so the resume re-runs it and writes the kept file again
                     if it % keep_every == 0 or it == iterations:
-                        save_checkpoint(learner, method, task_cfg, ppo_cfg, out / f"checkpoint_{it:05d}.pt")
-                    save_checkpoint(learner, method, task_cfg, ppo_cfg, last)
+                        save_checkpoint(learner, method, task_cfg, ppo_cfg, out / f"checkpoint_{it:05d}.pt", entered)
+                    save_checkpoint(learner, method, task_cfg, ppo_cfg, last, entered)
                 if evaluator is not None and (it % eval_every == 0 or it == iterations):
                     for row in evaluator(learner, logger.train_time_s):
                         log(f"eval it {it} ({row['train_minutes']:.1f} min of training, {row['total_steps']} env steps, "
@@ -403,8 +429,20 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
         return learner
 
 
+def next_stage(method, env, learner, task_cfg, ppo_cfg, seed):
+    """(env, learner) of a run's next stage: built anew from its configs and warm-started from
+    `learner`'s weights (a fresh optimizer at ppo.learning_rate, a fresh task), with the iteration
+    count and env steps going on."""
+    state = {"ppo_config": checkpoint._plain(learner.cfg), **learner.state_dict()}
+    env.close()
+    env, new = build(method, task_cfg, ppo_cfg, seed)
+    new.load_state_dict(state, weights_only_policy=True)
+    new.iteration, new.total_steps = learner.iteration, learner.total_steps
+    return env, new
+
+
 def run_record(iterations, seed, init_from, reset_std, checkpoint_every, keep_every, eval_every, eval_episodes,
-               eval_seed, eval_terrain, eval_backends, cli_args=None) -> dict:
+               eval_seed, eval_terrain, eval_backends, cli_args=None, stages=()) -> dict:
     """config.json's "run" (and each "resumes" entry): the train() arguments that are not in the
     task and learner configs, the warm start's file SHA-256, the start time (UTC), the package
     version and, from the CLI, every parsed flag."""
@@ -420,13 +458,15 @@ def run_record(iterations, seed, init_from, reset_std, checkpoint_every, keep_ev
             "reset_std": plain(reset_std), "checkpoint_every": checkpoint_every, "keep_every": keep_every,
             "eval_every": eval_every, "eval_episodes": eval_episodes, "eval_seed": eval_seed,
             "eval_terrain": eval_terrain, "eval_backends": plain(eval_backends),
+            "stages": [{"from_iteration": st.from_iteration, "settings": {k: plain(v) for k, v in st.settings.items()}}
+                       for st in stages],
             "started_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
             "ftsr_bench_version": __version__,
             "cli": None if cli_args is None else {k: plain(v) for k, v in cli_args.items()}}
 
 
-def save_checkpoint(learner, method, task_cfg, ppo_cfg, path):
-    extra = {}
+def save_checkpoint(learner, method, task_cfg, ppo_cfg, path, stages_entered: int = 0):
+    extra = {"stages_entered": stages_entered} if stages_entered else {}
     if hasattr(learner.task, "full_state"):
         extra["env_state"] = learner.task.full_state()
     checkpoint.save(path, method.name, task_cfg, ppo_cfg, learner.state_dict(), extra=extra)

@@ -57,8 +57,12 @@ def cli_in_process(*args):
     (["train", "--set", "ppo.num_steps=0"], "ppo.num_steps = 0 is not valid; valid: 1..10000"),
     (["train", "--set", "ppo.num_steps=2.5"], "setting ppo.num_steps = 2.5 is not valid; valid: an integer"),
     (["train", "--set", "ppo.imitation_coef=-1"], "ppo.imitation_coef = -1.0 is not valid; valid: >= 0 (0 = off)"),
-    (["train", "--set", "task.assist_per_pose=true", "--iterations", "1"], "assist_per_pose True is not valid"),
-    (["train", "--set", "task.assist_split_below=0.2", "--iterations", "1"], "assist_split_below 0.2 is not valid"),
+    (["train", "--method", "ftsr_paper", "--set", "task.assist_per_pose=true", "--iterations", "1"],
+     "assist_per_pose True is not valid"),
+    (["train", "--method", "ftsr_paper", "--set", "task.assist_split_below=0.2", "--iterations", "1"],
+     "assist_split_below 0.2 is not valid"),
+    (["train", "--terrain", "slope", "--iterations", "1"],   # the default recipe's rise bank is for flat ground
+     "task.terrain 'slope' is not valid; valid choices: flat (rise_starts > 0"),
     (["train", "--set", "task.assist_per_pose=yes"], "setting task.assist_per_pose = 'yes' is not valid; valid: true/false"),
     (["train", "--set", "ppo.imitation_pose_draw=pose"], "valid: equal, size"),
     (["train", "--set", "ppo.imitation_coef=1", "--set", "ppo.imitation_pose_draw=size", "--iterations", "1"],
@@ -78,13 +82,14 @@ def cli_in_process(*args):
     (["train", "--set", "run.eval_terrain=lava"], "run.eval_terrain = 'lava' is not valid; valid: a terrain name"),
     (["train", "--set", 'run.eval_backends=["mujoco", "bullet"]'],
      "run.eval_backends = ('mujoco', 'bullet') is not valid; valid: none, or distinct names among mujoco, pybullet"),
-    (["train", "--set", "run.reset_std=0.3", "--iterations", "1"], "needs init_from"),
+    (["train", "--method", "ftsr_paper", "--set", "run.reset_std=0.3", "--iterations", "1"], "needs init_from"),
     (["train", "--set", "run.reset_std=[0.3, 5]"], "run.reset_std = (0.3, 5.0) is not valid; valid: none, or one or per-joint values in 0.05..2.0"),
     (["train", "--set", "run.reset_std=[0.3, 0.9]", "--init-from", "checkpoints/walk_pretrain_wheeled_biped.pt",
       "--iterations", "1", "--out", "{tmp}/new"], "has 2 values; valid: one, or 8"),
     (["train", "--robot", "g1_23dof", "--init-from", "checkpoints/walk_pretrain_wheeled_biped.pt", "--iterations", "1",
       "--out", "{tmp}"], "is a 'wheeled_biped' checkpoint, not one of robot 'g1_23dof'"),
-    (["train", "--set", "run.reset_std=0.3", "--resume", "--out", "{tmp}"], "does not apply to a resume"),
+    (["train", "--set", 'run.stages=[{from_iteration=9, settings={"task.terain"="slope"}}]'],
+     "unknown setting 'task.terain'; closest: task.terrain"),
     # the settings interface as a new user meets it
     (["train", "--set", "task.forse.adapt_low=0.2"],
      "unknown setting 'task.forse.adapt_low'; closest: task.force.adapt_low"),
@@ -167,7 +172,7 @@ def test_an_error_whose_text_starts_with_a_newline_still_names_its_reason(monkey
 
 @pytest.mark.parametrize("args,needle", [
     (["train", "--terrain", "lava"], "valid choices: flat, slope"),                    # argparse's error
-    (["train", "--set", "run.reset_std=0.3", "--iterations", "1"], "needs init_from"),   # a config's error
+    (["train", "--method", "ftsr_paper", "--set", "run.reset_std=0.3", "--iterations", "1"], "needs init_from"),   # a config's error
 ])
 def test_console_script_bad_input_one_line_exit_2(args, needle, tmp_path):
     # the installed `ftsr-bench` (what `make demo` runs), in a fresh process: its imports print nothing

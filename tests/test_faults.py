@@ -499,7 +499,7 @@ def test_a_blow_up_in_training_is_reset_counted_and_logged(tmp_path, blow_up):
 
     import baselines
     from ftsr_bench.train import configs_for, train
-    m = baselines.get("ftsr")
+    m = baselines.get("ftsr_paper")
     task_cfg, ppo_cfg = configs_for(m, "wheeled_biped", "mujoco", "flat", 8, 3, 0)
     learner = train(m, task_cfg, ppo_cfg, 3, tmp_path, progress=False, log=lambda *a: None)
     assert learner.iteration == 3

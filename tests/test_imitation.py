@@ -13,7 +13,7 @@ from ftsr_bench.learn.imitation import GroupedReplay, SuccessReplay, history_win
 
 def _learner(num_envs=8, seed=0, **ppo):
     from ftsr_bench.train import build, configs_for
-    m = baselines.get("ftsr")
+    m = baselines.get("ftsr_paper")
     task_cfg, ppo_cfg = configs_for(m, "wheeled_biped", "mujoco", "flat", num_envs, 10, seed)
     ppo_cfg = dataclasses.replace(ppo_cfg, num_steps=8, imitation_coef=1.0, **ppo)
     return build(m, task_cfg, ppo_cfg, seed)
@@ -138,7 +138,7 @@ def test_resume_with_imitation_is_bit_exact(tmp_path):
     b0 = a.collect()   # some samples in the replay, so the loss acts in the next update
     obs = {k: b0["obs"][k][:, :2].flatten(0, 1) for k in ("policy", "teacher", "history", "is_student")}
     a.replay.add(obs, b0["actions"][:, :2].flatten(0, 1))
-    m = baselines.get("ftsr")
+    m = baselines.get("ftsr_paper")
     save_checkpoint(a, m, env.cfg, a.cfg, tmp_path / "c.pt")
     s1 = a.iterate()
     w1 = {k: v.clone() for k, v in a.policy.state_dict().items()}
@@ -159,7 +159,7 @@ def test_episode_ends_reach_the_learner_with_the_tasks_results():
     self-imitation can pick the episodes that succeeded by the task's rule (it once got no
     final_success and failed at the first episode end of any run with it on)."""
     from ftsr_bench.train import build, configs_for
-    m = baselines.get("ftsr")
+    m = baselines.get("ftsr_paper")
     task_cfg, ppo_cfg = configs_for(m, "wheeled_biped", "mujoco", "flat", 4, 10, 0)
     task_cfg = dataclasses.replace(task_cfg, episode_s=1.0, stagger_start=False)
     env, a = build(m, task_cfg, dataclasses.replace(ppo_cfg, num_steps=60, imitation_coef=1.0), 0)

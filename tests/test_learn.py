@@ -42,7 +42,7 @@ def test_gae_against_reference_loop():
     assert np.allclose(ret.numpy(), ref + v)
 
 
-def _small_learner(method="ftsr", num_envs=8, seed=0, **ppo):
+def _small_learner(method="ftsr_paper", num_envs=8, seed=0, **ppo):
     from ftsr_bench.train import build, configs_for
     m = baselines.get(method)
     task_cfg, ppo_cfg = configs_for(m, "wheeled_biped", "mujoco", "flat", num_envs, 10, seed)
@@ -121,7 +121,7 @@ def test_resume_is_bit_exact(tmp_path, evaluate_between):
     from ftsr_bench.train import PeriodicEval, save_checkpoint
     env, a = _small_learner(seed=3)
     a.iterate()
-    m = baselines.get("ftsr")
+    m = baselines.get("ftsr_paper")
     save_checkpoint(a, m, env.cfg, a.cfg, tmp_path / "c.pt")
     if evaluate_between:
         row, = PeriodicEval(tmp_path, m, env.cfg, 4, 5, "flat", False, a.iteration)(a, 0.0)
@@ -149,7 +149,7 @@ def test_tampered_and_foreign_checkpoints_refused(tmp_path):
     env, a = _small_learner()
     from ftsr_bench.train import save_checkpoint
     p = tmp_path / "c.pt"
-    save_checkpoint(a, baselines.get("ftsr"), env.cfg, a.cfg, p)
+    save_checkpoint(a, baselines.get("ftsr_paper"), env.cfg, a.cfg, p)
     checkpoint.load(p)   # fine
     raw = bytearray(p.read_bytes())
     raw[len(raw) // 2: len(raw) // 2 + 64] = b"\x00" * 64
@@ -216,7 +216,7 @@ def test_a_checkpoint_rebuilds_the_network_it_was_saved_from(tmp_path, task_chan
     critic state (six more critic slots) once could not be evaluated at all."""
     from ftsr_bench.evaluate import policy_from_checkpoint
     from ftsr_bench.train import build, configs_for, save_checkpoint
-    m = baselines.get("ftsr")
+    m = baselines.get("ftsr_paper")
     task_cfg, ppo_cfg = configs_for(m, "wheeled_biped", "mujoco", "flat", 4, 10, 0)
     task_cfg = dataclasses.replace(task_cfg, **task_change)
     env, a = build(m, task_cfg, dataclasses.replace(ppo_cfg, num_steps=4), 0)
@@ -365,7 +365,7 @@ def test_a_warm_start_into_a_wider_critic_state_computes_the_sources_values(norm
     (the unactuated window: no wrench in either layout) the values are the source's, with or
     without observation normalizers."""
     from ftsr_bench.train import build, configs_for
-    m = baselines.get("ftsr")
+    m = baselines.get("ftsr_paper")
     learners = {}
     for who in ("teacher", "critic"):
         t, p = configs_for(m, "wheeled_biped", "mujoco", "flat", 8, 10, 0, {"task.assist_observed": who})
@@ -412,7 +412,7 @@ def _save_as_before(path, learner, task_cfg, fields):
         return {k: v for k, v in d.items() if k not in fields} if isinstance(d, dict) else d
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(checkpoint, "_plain", without)
-        save_checkpoint(learner, baselines.get("ftsr"), task_cfg, learner.cfg, path)
+        save_checkpoint(learner, baselines.get("ftsr_paper"), task_cfg, learner.cfg, path)
 
 
 def test_checkpoints_from_before_the_contact_rules_load_as_trained(tmp_path):
@@ -421,7 +421,7 @@ def test_checkpoints_from_before_the_contact_rules_load_as_trained(tmp_path):
     env, a = _small_learner()
     from ftsr_bench.train import save_checkpoint
     new = tmp_path / "new.pt"
-    save_checkpoint(a, baselines.get("ftsr"), env.cfg, a.cfg, new)
+    save_checkpoint(a, baselines.get("ftsr_paper"), env.cfg, a.cfg, new)
     assert checkpoint.load(new)[1].restitution_combine == "average"
     old = tmp_path / "old.pt"
     _save_as_before(old, a, env.cfg, ("friction_combine", "restitution_combine"))
@@ -438,7 +438,7 @@ def test_checkpoints_keep_their_dr_ranges_and_older_ones_load_the_table(tmp_path
     from ftsr_bench.train import save_checkpoint
     narrow = DomainRandomization(friction=(0.8, 1.2), base_vel=0.0)
     path = tmp_path / "dr.pt"
-    save_checkpoint(a, baselines.get("ftsr"), dataclasses.replace(env.cfg, dr=narrow), a.cfg, path)
+    save_checkpoint(a, baselines.get("ftsr_paper"), dataclasses.replace(env.cfg, dr=narrow), a.cfg, path)
     assert checkpoint.load(path)[1].dr == narrow
     old = tmp_path / "old.pt"
     _save_as_before(old, a, dataclasses.replace(env.cfg, dr=narrow), ("dr",))

@@ -21,10 +21,6 @@ def cli(*args, timeout=600):
 @pytest.mark.parametrize("method", ["ftsr", "ftsr_paper", "host", "no_teacher_student", "force_curriculum", "walk_pretrain"])
 def test_config_show_reads_back_to_the_same_recipe(method, tmp_path):
     from ftsr_bench.recipe import resolve, to_toml
-    if method == "ftsr_paper":
-        import baselines
-        if method not in baselines.METHODS:
-            method = "ftsr"
     r = resolve(method=method, seed=5, iterations=300)
     path = tmp_path / "r.toml"
     path.write_text(to_toml(r))
@@ -38,7 +34,8 @@ def test_config_show_prints_the_default_recipe_as_toml(tmp_path):
     r = cli("config", "show", "--method", "ftsr", "--out", tmp_path / "ftsr.toml")
     assert r.returncode == 0, r.stderr
     data = tomllib.loads(r.stdout)
-    assert data["method"] == "ftsr" and data["run"]["iterations"] == 800 and data["task"]["force"]["schedule"]
+    assert data["method"] == "ftsr" and data["run"]["iterations"] == 4000 and data["task"]["force"]["schedule"] == "adaptive"
+    assert data["run"]["stages"][0]["settings"]["task.terrain"] == "slope+steps"
     assert (tmp_path / "ftsr.toml").read_text() == r.stdout
     assert resolve(tmp_path / "ftsr.toml") == resolve(method="ftsr")
 
@@ -52,7 +49,7 @@ def test_set_reaches_every_section_and_nested_table():
                        'task.reward_weights=[["wheel_force", 4, 2.5, "none"], ["no_fly", "none", "none", -0.2]]',
                        'task.reward_poses=[["height_floor", ["front", "left"]]]', "task.dr.friction=[0.2, 1.5]",
                        "ppo.max_std=0.35", "run.keep_every=7", 'run.eval_backends=["mujoco", "pybullet"]',
-                       "ppo.network=paper"], seed=4, terrain="flat")
+                       "ppo.network=paper"], seed=4, terrain="flat", method="ftsr_paper")
     assert (r.ppo.entropy_coef, r.ppo.learning_rate, r.ppo.max_std) == (0.002, 1e-4, 0.35)
     assert (r.task.force.schedule, r.task.force.adapt_low, r.task.force.adapt_high) == ("adaptive", 0.5, 0.7)
     assert r.task.assist_per_pose and r.task.episode_s == 6.0 and r.task.stage_heights == (0.4, 0.7, 0.75)
@@ -188,7 +185,7 @@ def test_backends_robots_and_baselines_import_nothing_of_ftsr_bench():
 def test_every_method_preset_sets_keys_of_the_schema():
     import baselines
     from ftsr_bench.learn import LEARNERS
-    from ftsr_bench.recipe import resolve, schema
+    from ftsr_bench.recipe import coerce, resolve, schema
     keys = schema()
     for m in baselines.METHODS.values():
         assert set(m.settings) <= set(keys), m.name
@@ -199,7 +196,7 @@ def test_every_method_preset_sets_keys_of_the_schema():
             obj = getattr(r, section)
             for p in path:
                 obj = getattr(obj, p)
-            assert obj == v, (m.name, k)
+            assert obj == coerce(v, keys[k][0], k), (m.name, k)
 
 
 def test_removed_mechanisms_read_where_off_and_are_refused_where_on(tmp_path):

@@ -93,7 +93,7 @@ def test_mirrored_start_and_actions_give_mirrored_observations_and_equal_rewards
 def _learner(symmetry, seed=0, num_envs=16, **kw):
     import baselines
     from ftsr_bench.train import build, configs_for
-    m = baselines.get("ftsr")
+    m = baselines.get("ftsr_paper")
     task_cfg, ppo_cfg = configs_for(m, "wheeled_biped", "mujoco", "flat", num_envs, 10, seed)
     ppo_cfg = dataclasses.replace(ppo_cfg, num_steps=16, symmetry=symmetry, **kw)
     return build(m, task_cfg, ppo_cfg, seed)

@@ -141,7 +141,7 @@ def tiny_checkpoint(tmp_path_factory):
     import baselines
     from ftsr_bench.train import configs_for, train
     out = tmp_path_factory.mktemp("run")
-    m = baselines.get("ftsr")
+    m = baselines.get("ftsr_paper")
     task_cfg, ppo_cfg = configs_for(m, "wheeled_biped", "mujoco", "flat", 16, 2, 0)
     train(m, task_cfg, ppo_cfg, 2, out, progress=False, log=lambda *a: None)
     return out / "checkpoint_last.pt"
@@ -195,7 +195,7 @@ def test_export_carries_its_contract_and_the_contract_drives_the_robot_as_the_ta
     assert (c["policy_hz"], c["physics_hz"], c["pd_substeps"]) == (50, 200, 4)
     assert c["inputs"]["obs"]["shape"] == ["batch", 31] and c["inputs"]["history"]["shape"] == ["batch", 155]
     assert c["wheel_joints"] == list(spec.wheel_joints) and c["action_clip"] == 4.0
-    assert c["source"]["method"] == "ftsr" and c["source"]["checkpoint"] == Path(tiny_checkpoint).name
+    assert c["source"]["method"] == "ftsr_paper" and c["source"]["checkpoint"] == Path(tiny_checkpoint).name
     if fmt == "torchscript":   # a file without the contract is named, not a KeyError
         bare = tmp_path / "bare.pt"
         torch.jit.load(str(path)).save(str(bare))
@@ -362,7 +362,7 @@ def test_rise_start_statistics_reach_progress_csv(tmp_path):
     import baselines
     from ftsr_bench.rise_starts import HEIGHT_BINS
     from ftsr_bench.train import configs_for, train
-    m = baselines.get("ftsr")
+    m = baselines.get("ftsr_paper")
     task_cfg, ppo_cfg = configs_for(m, "wheeled_biped", "mujoco", "flat", 8, 3, 0, {"task.rise_starts": 0.3})
     train(m, task_cfg, ppo_cfg, 1, tmp_path, progress=False, log=lambda *a: None)
     row = list(csv.DictReader(open(tmp_path / "progress.csv")))[-1]
@@ -378,7 +378,7 @@ def test_bfloat16_on_a_cpu_without_bf16_is_warned(tmp_path, monkeypatch, native)
     import baselines
     import ftsr_bench.train as tr
     monkeypatch.setattr(tr, "cpu_bf16_matmul", lambda: native)
-    m = baselines.get("ftsr")
+    m = baselines.get("ftsr_paper")
     task_cfg, ppo_cfg = tr.configs_for(m, "wheeled_biped", "mujoco", "flat", 8, 1, 0,
                                        {"ppo.update_precision": "bfloat16"})
     said = []
@@ -393,7 +393,7 @@ def test_resume_without_a_checkpoint_says_it_starts_fresh(tmp_path):
     --resume into the same directory then continues from the checkpoint the first one wrote."""
     import baselines
     import ftsr_bench.train as tr
-    m = baselines.get("ftsr")
+    m = baselines.get("ftsr_paper")
     task_cfg, ppo_cfg = tr.configs_for(m, "wheeled_biped", "mujoco", "flat", 8, 1, 0)
     said = []
     learner = tr.train(m, task_cfg, ppo_cfg, 1, tmp_path / "run", resume=True, progress=False, log=said.append)
@@ -412,7 +412,7 @@ def test_resume_keeps_the_saved_run_and_says_what_it_ignores(tmp_path):
     call are named (they are not applied); another method cannot resume the run at all."""
     import baselines
     import ftsr_bench.train as tr
-    m = baselines.get("ftsr")
+    m = baselines.get("ftsr_paper")
     task_cfg, ppo_cfg = tr.configs_for(m, "wheeled_biped", "mujoco", "flat", 8, 1, 0)
     tr.train(m, task_cfg, ppo_cfg, 1, tmp_path, progress=False, log=lambda *a: None)
     other_task, other_ppo = tr.configs_for(m, "wheeled_biped", "mujoco", "flat", 16, 1, 3)
@@ -423,7 +423,7 @@ def test_resume_keeps_the_saved_run_and_says_what_it_ignores(tmp_path):
     assert len(note) == 1 and "num_envs given 16, saved 8" in note[0] and "seed given 3, saved 0" in note[0], said
     nf = baselines.get("no_force")
     nf_task, nf_ppo = tr.configs_for(nf, "wheeled_biped", "mujoco", "flat", 8, 1, 0)
-    with pytest.raises(ValueError, match=r"is a 'ftsr' run; method 'no_force' cannot resume it; valid: --method ftsr"):
+    with pytest.raises(ValueError, match=r"is a 'ftsr_paper' run; method 'no_force' cannot resume it; valid: --method ftsr_paper"):
         tr.train(nf, nf_task, nf_ppo, 3, tmp_path, resume=True, progress=False, log=lambda *a: None)
 
 
@@ -435,7 +435,7 @@ def test_periodic_eval_is_the_protocol_on_the_current_policy(tmp_path):
     import baselines
     from ftsr_bench.evaluate import evaluate_checkpoint
     from ftsr_bench.train import configs_for, train
-    m = baselines.get("ftsr")
+    m = baselines.get("ftsr_paper")
     task_cfg, ppo_cfg = configs_for(m, "wheeled_biped", "mujoco", "flat", 16, 3, 0,
                                     {"task.force.schedule": "adaptive", "task.force.adapt_start": 0.0})
     kw = dict(progress=False, log=lambda *a: None, eval_every=1, eval_episodes=8, eval_seed=99,
@@ -475,7 +475,7 @@ def test_a_resume_keeps_older_eval_rows_and_reads_them_as_flat(tmp_path):
     import csv
     import baselines
     from ftsr_bench.train import PeriodicEval, configs_for
-    m = baselines.get("ftsr")
+    m = baselines.get("ftsr_paper")
     task_cfg, _ = configs_for(m, "wheeled_biped", "mujoco", "flat", 16, 3, 0)
     old = [["iteration", "total_steps", "train_minutes", "success_rate", "front", "back", "left", "right"],
            ["50", "614400", "1.5", "2.0", "8.0", "0.0", "0.0", "0.0"],
@@ -510,7 +510,7 @@ def test_a_warm_start_at_the_default_learning_rate_is_warned_about(tmp_path):
     import dataclasses
     import baselines
     from ftsr_bench.train import WARM_START_LR_WARN, configs_for, train
-    m = baselines.get("ftsr")
+    m = baselines.get("ftsr_paper")
     task_cfg, ppo_cfg = configs_for(m, "wheeled_biped", "mujoco", "flat", 8, 1, 0)
     assert ppo_cfg.learning_rate > WARM_START_LR_WARN
     for lr, warned in ((ppo_cfg.learning_rate, True), (1e-4, False)):
@@ -532,7 +532,7 @@ def test_reset_std_sets_each_joints_exploration_from_one_or_per_joint_values(tmp
     import pytest
     import baselines
     from ftsr_bench.train import configs_for, train
-    m = baselines.get("ftsr")
+    m = baselines.get("ftsr_paper")
     task_cfg, ppo_cfg = configs_for(m, "wheeled_biped", "mujoco", "flat", 8, 1, 0)
     ppo_cfg = dataclasses.replace(ppo_cfg, learning_rate=1e-4)
     kw = dict(init_from="checkpoints/walk_pretrain_wheeled_biped.pt", progress=False, log=lambda *a: None)
@@ -575,7 +575,7 @@ def test_config_json_records_how_the_run_was_made_and_each_resume(tmp_path):
     assert after["run"] == run   # the first start's record, unchanged
     [resume] = after["resumes"]
     assert resume["from_iteration"] == 1 and resume["iterations"] == 2 and resume["cli"]["resume"] is True
-    assert resume["init_from"] is None and resume["reset_std"] is None and resume["eval_every"] == 0
+    assert resume["init_from"] is None and resume["reset_std"] is None and resume["eval_every"] == 100   # the recipe's
 
 
 def test_num_steps_sets_the_rollout_length(tmp_path):
