@@ -251,22 +251,31 @@ def build_parser():
                    help="onnx (a path ending in .onnx) or torchscript (.pt or .ts)")
     x.add_argument("--out", type=_file_path("out"), required=True, help="the exported file")
 
-    cm = sub.add_parser("compare", help="methods x backends x terrains x seeds")
-    cm.add_argument("--methods", default="ftsr,no_force", metavar="M[,M...]",
-                   help=f"distinct methods, comma-separated, of {', '.join(baselines.METHODS)}")
-    cm.add_argument("--backends", default="mujoco", metavar="B[,B]",
+    cm = sub.add_parser("compare", help="the benchmark runner: methods x backends x seeds, each trained by its "
+                                        "recipe and evaluated on every terrain in every simulator")
+    cm.add_argument("--config", default=None, metavar="FILE",
+                   help="a compare recipe: settings laid over every method's, and a [compare] table of the options "
+                        "below (flags given win over it), e.g. configs/paper_table.toml")
+    cm.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                   help="a setting laid over every method's recipe (as train --set), after --config's")
+    cm.add_argument("--methods", default=None, metavar="M[,M...]",
+                   help=f"distinct methods, comma-separated, of {', '.join(baselines.METHODS)} (default ftsr,no_force)")
+    cm.add_argument("--backends", default=None, metavar="B[,B]",
                    help=f"distinct training backends, comma-separated, of {', '.join(BACKENDS)} (each cell is "
-                        "evaluated on every backend)")
-    cm.add_argument("--terrains", default="flat", metavar="T[,T...]",
-                   help=f"distinct terrains, comma-separated, of {', '.join(TERRAIN_NAMES)}")
-    cm.add_argument("--seeds", type=_range("seeds", 1, 100), default=1, help="seeds 0..N-1 of every cell")
-    cm.add_argument("--iterations", type=_range("iterations", 1, 1_000_000), default=100,
-                   help="training iterations of every cell")
-    cm.add_argument("--num-envs", type=_range("num-envs", 1, 65536), default=256,
-                   help="training envs of every cell")
-    cm.add_argument("--episodes", type=_range("episodes", 1, 100000), default=64,
-                   help="evaluation episodes of every cell on every backend")
-    cm.add_argument("--robot", **robot)
+                        "evaluated on every backend; default mujoco)")
+    cm.add_argument("--terrains", default=None, metavar="T[,T...]",
+                   help=f"distinct terrains every cell is evaluated on, comma-separated, of {', '.join(TERRAIN_NAMES)} "
+                        "(default flat,slope,steps; training terrain: the recipe's)")
+    cm.add_argument("--seeds", type=_range("seeds", 1, 100), default=None, help="seeds 0..N-1 of every cell (default 1)")
+    cm.add_argument("--iterations", type=_range("iterations", 1, 1_000_000), default=None,
+                   help="training iterations of every cell (default: each method's recipe's)")
+    cm.add_argument("--num-envs", type=_range("num-envs", 1, 65536), default=None,
+                   help="training envs of every cell (default: the recipe's, 512)")
+    cm.add_argument("--episodes", type=_range("episodes", 1, 100000), default=None,
+                   help="protocol episodes of every evaluation (default 200)")
+    cm.add_argument("--eval-seed", type=_range("eval-seed", 0, 2**31 - 1), default=None,
+                   help="the protocol's seed (default 777)")
+    cm.add_argument("--robot", type=robot["type"], default=None, help=robot.get("help"))
     cm.add_argument("--executor", type=_choice("executor", ("local", "ray")), default="local",
                    help="local: one worker process per core; ray: the cells as Ray tasks (pip install ray)")
     cm.add_argument("--address", default=None, help="Ray cluster address (with --executor ray)")

@@ -277,7 +277,7 @@ def test_a_sigkilled_compare_leaves_no_worker_and_its_rerun_completes(tmp_path):
     args = ["compare", "--methods", "ftsr,no_force", "--terrains", "flat", "--backends", "mujoco",
             "--iterations", "40", "--num-envs", "8", "--episodes", "4", "--out", str(out)]
     p = subprocess.Popen([*CLI, *args], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    cells = [out / "cells" / f"{m}__mujoco__flat__s0" for m in ("ftsr", "no_force")]
+    cells = [out / "cells" / f"{m}__mujoco__s0" for m in ("ftsr", "no_force")]
     deadline = time.time() + 300
     while not all((c / "checkpoint_last.pt").exists() for c in cells) and time.time() < deadline:
         time.sleep(0.2)
@@ -295,7 +295,7 @@ def test_a_sigkilled_compare_leaves_no_worker_and_its_rerun_completes(tmp_path):
     for c in cells:
         iters = [row.split(",")[0] for row in (c / "progress.csv").read_text().splitlines()[1:]]
         assert iters == [str(i) for i in range(1, 41)], (c.name, iters)
-        assert json.loads((c / "result.json").read_text())["iterations"] == 40
+        assert json.loads((c / "result.json").read_text())["budget"]["iterations"] == 40
 
 
 def test_a_cell_resumed_at_another_budget_is_refused_and_results_carry_the_trained_budget(tmp_path):
@@ -303,17 +303,17 @@ def test_a_cell_resumed_at_another_budget_is_refused_and_results_carry_the_train
     from ftsr_bench.compare import run_cell
     from ftsr_bench.train import configs_for, train
     out = tmp_path / "cmp"
-    cell_dir = out / "cells" / "no_force__mujoco__flat__s0"
+    cell_dir = out / "cells" / "no_force__mujoco__s0"
     m = baselines.get("no_force")
     task_cfg, ppo_cfg = configs_for(m, "wheeled_biped", "mujoco", "flat", 8, 1, 0)
     train(m, task_cfg, ppo_cfg, 1, cell_dir, progress=False, log=lambda *a: None)
     line = one_line_error(cli("compare", "--methods", "no_force", "--terrains", "flat", "--backends", "mujoco",
                               "--iterations", "1", "--num-envs", "16", "--episodes", "4", "--out", out))
     assert line.endswith("started training with num_envs 8 (asked 16); valid: the same --num-envs, or another --out")
-    res = run_cell({"method": "no_force", "backend": "mujoco", "terrain": "flat", "seed": 0, "iterations": 1,
-                    "num_envs": 16, "episodes": 2, "robot": "wheeled_biped", "dir": str(cell_dir),
-                    "eval_backends": ["mujoco"]})
-    assert res["num_envs"] == 8 and res["iterations"] == 1
+    res = run_cell({"method": "no_force", "backend": "mujoco", "seed": 0, "iterations": 1, "num_envs": 16,
+                    "episodes": 2, "eval_seed": 777, "robot": "wheeled_biped", "dir": str(cell_dir), "sets": [],
+                    "terrains": ["flat"], "eval_backends": ["mujoco"]})
+    assert res["budget"]["num_envs"] == 8 and res["budget"]["iterations"] == 1
 
 
 # -- a full disk ------------------------------------------------------------------------------

@@ -17,7 +17,11 @@ PYTHON = [body for lang, body in BLOCKS if lang == "python"]
 # flag -> the tiny value it takes here (a flag the command lacks is added only where listed)
 TINY = {"--episodes": "4", "--iterations": "1", "--seeds": "1", "--num-envs": "8", "--seconds": "0.5",
         "--eval-every": "0", "--steps": "10"}
-ADD = {"eval": [("--num-envs", "4")], "compare": [("--num-envs", "8"), ("--episodes", "4")],
+ADD = {"eval": [("--num-envs", "4")],
+       # a compare recipe's own table (configs/paper_table.toml: nine methods, three seeds, three terrains)
+       # is cut to two of its methods, one seed and one terrain here
+       "compare": [("--num-envs", "8"), ("--episodes", "4"), ("--iterations", "1"), ("--seeds", "1"),
+                   ("--methods", "ftsr,host"), ("--terrains", "flat")],
        "render": [("--seconds", "0.5"), ("--width", "64"), ("--height", "64")],
        "train": [("--num-envs", "8"), ("--iterations", "1"), ("--no-progress", None)],
        "bench-sim": [("--steps", "10")]}

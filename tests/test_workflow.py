@@ -241,27 +241,58 @@ def test_export_carries_its_contract_and_the_contract_drives_the_robot_as_the_ta
 
 
 def test_compare_writes_results_and_resumes(tmp_path):
-    cmd = [sys.executable, "-m", "ftsr_bench.cli", "compare", "--methods", "ftsr,no_force", "--terrains", "flat",
-           "--iterations", "2", "--num-envs", "8", "--episodes", "4", "--out", str(tmp_path)]
+    """A compare recipe file and flags; every cell's result carries its budget and settings, the
+    table its per-seed values and IQM intervals, index.json one entry per cell; a rerun reuses
+    finished cells, only at the same budget."""
+    recipe = tmp_path / "table.toml"
+    recipe.write_text('[compare]\nmethods = ["ftsr", "no_force"]\nterrains = "flat,steps"\nepisodes = 4\n\n'
+                      '[ppo]\nentropy_coef = 0.003\n')
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "ftsr_bench.cli", "compare", "--config", str(recipe), "--iterations", "2",
+           "--num-envs", "8", "--set", "task.assist_dropout=0.2", "--out", str(out)]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
-    for f in ("results.md", "results.csv", "results.json", "training_force_height.png", "training_success_feet.png"):
-        assert (tmp_path / f).stat().st_size > 0
-    rows = json.loads((tmp_path / "results.json").read_text())
+    for f in ("results.md", "results.json", "index.json", "success_vs_steps.png"):
+        assert (out / f).stat().st_size > 0
+    res = json.loads((out / "results.json").read_text())
+    rows, cells = res["rows"], res["cells"]
     assert {r["method"] for r in rows} == {"ftsr", "no_force"}
-    assert {r["eval_backend"] for r in rows} == {"mujoco", "pybullet"}
+    assert {(r["eval_backend"], r["terrain"]) for r in rows} == {(b, t) for b in ("mujoco", "pybullet")
+                                                                for t in ("flat", "steps", "all")}
+    ftsr = next(c for c in cells if c["method"] == "ftsr")
+    assert ftsr["budget"]["iterations"] == 2 and ftsr["budget"]["num_envs"] == 8 and ftsr["budget"]["env_steps"] == 2 * 8 * 24
+    assert ftsr["budget"]["init_from"] == "checkpoints/walk_pretrain_wheeled_biped.pt" and ftsr["budget"]["stages"]
+    assert ftsr["settings"] == {"ppo.entropy_coef": 0.003, "task.assist_dropout": 0.2}
+    from ftsr_bench import checkpoint
+    _, task, ppo = checkpoint.load(out / "cells" / "ftsr__mujoco__s0" / "checkpoint_last.pt")
+    assert (ppo.entropy_coef, task.assist_dropout) == (0.003, 0.2)
+    index = json.loads((out / "index.json").read_text())
+    assert [(e["method"], e["seed"]) for e in index] == [("ftsr", 0), ("no_force", 0)]
+    assert set(index[0]["success"]) == {"mujoco/flat", "mujoco/steps", "pybullet/flat", "pybullet/steps"}
+    assert index[0]["episodes"] == 4 and index[0]["eval_seed"] == 777
     # a re-run skips finished cells; removing one cell's result re-runs only that cell
-    redo = tmp_path / "cells" / "no_force__mujoco__flat__s0" / "result.json"
+    redo = out / "cells" / "no_force__mujoco__s0" / "result.json"
     redo.unlink()
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0 and "1 already done, 1 to run" in r.stdout, r.stderr[-2000:]
     assert redo.exists()   # the cell ran again (a third run would find "2 already done, 0 to run")
-    assert sorted(r["method"] for r in json.loads((tmp_path / "results.json").read_text())) == \
-        sorted(r["method"] for r in rows)
     # a finished cell is not reused at another budget
     r = subprocess.run([a if a != "2" else "3" for a in cmd], capture_output=True, text=True, timeout=600)
-    assert r.returncode == 2 and r.stderr.strip().endswith("ran with iterations 2 (asked 3); valid: the same "
-                                                           "--iterations / --num-envs / --episodes, or another --out"), r.stderr
+    assert r.returncode == 2 and "ran with iterations 2 (asked 3); valid: the same budget" in r.stderr, r.stderr
+
+
+def test_the_compare_statistics_are_the_field_s():
+    """IQM trims a quarter at each end (rliable: scipy.stats.trim_mean(x, 0.25)); the stratified
+    bootstrap resamples within each task; one run has no std."""
+    from ftsr_bench.stats import iqm, stratified_bootstrap_ci, summary
+    assert iqm([0, 100, 50, 60]) == 55.0 and iqm([1, 2, 3]) == 2.0 and iqm([5, 1, 9, 3, 7, 2, 8, 4]) == 4.75
+    assert stratified_bootstrap_ci([[70, 70, 70]]) == (70.0, 70.0)
+    lo, hi = stratified_bootstrap_ci([[0, 50, 100]])
+    assert 0.0 <= lo < 50.0 < hi <= 100.0
+    # stratified: each task keeps its own runs, so two constant tasks give a constant IQM
+    assert stratified_bootstrap_ci([[10, 10], [90, 90]]) == (50.0, 50.0)
+    one = summary([[42.0]])
+    assert one["std"] is None and one["mean"] == one["iqm"] == 42.0 and one["iqm_ci95"] == [42.0, 42.0]
 
 
 def test_compare_on_a_local_ray_instance(tmp_path):
@@ -287,7 +318,7 @@ def test_compare_on_a_local_ray_instance(tmp_path):
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
         assert r.returncode == 0, r.stderr[-2000:]
         assert "done (ray)" in r.stdout
-        assert json.loads((tmp_path / "out" / "results.json").read_text())[0]["method"] == "no_force"
+        assert json.loads((tmp_path / "out" / "results.json").read_text())["cells"][0]["method"] == "no_force"
     finally:
         subprocess.run([ray_bin, "stop", "--force"], capture_output=True, timeout=120, env=env)
 
