@@ -82,13 +82,16 @@ class Stage:
     def learner_settings(self) -> dict:
         return {k: v for k, v in self.settings.items() if not k.startswith("run.")}
 
+    def run_settings(self) -> dict:
+        return {k: v for k, v in self.settings.items() if k.startswith("run.")}
+
 
 def stage_configs(task, ppo, stages) -> tuple:
     """(task, ppo, {run key: value}) of a run after `stages` (each laid over the one before)."""
     run = {}
     for st in stages:
         task, ppo = with_settings(task, ppo, st.learner_settings())
-        run.update({k: v for k, v in st.settings.items() if k.startswith("run.")})
+        run.update(st.run_settings())
     return task, ppo, run
 
 

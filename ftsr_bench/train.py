@@ -374,8 +374,9 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
         logger = Logger(out, resume, learner.iteration)
 
         def periodic_eval(task_cfg, resume):   # the evaluation of the stage the run is in
-            run_now = {"run.eval_terrain": eval_terrain, "run.eval_backends": eval_backends,
-                       **stage_configs(task_cfg, ppo_cfg, stages[:entered])[2]}
+            run_now = {"run.eval_terrain": eval_terrain, "run.eval_backends": eval_backends}
+            for st in stages[:entered]:
+                run_now.update(st.run_settings())
             return (PeriodicEval(out, method, task_cfg, eval_episodes, eval_seed, run_now["run.eval_terrain"],
                                  resume, learner.iteration, run_now["run.eval_backends"]) if eval_every else None)
         evaluator = periodic_eval(task_cfg, resume)
