@@ -101,3 +101,23 @@ def test_the_stage_in_docs_config_md_is_the_default_recipe_s(tmp_path):
     block = text.split("## Stages", 1)[1].split("```toml\n", 1)[1].split("```", 1)[0]
     (tmp_path / "r.toml").write_text('method = "ftsr"\n' + block)
     assert resolve(tmp_path / "r.toml").run.stages == resolve(method="ftsr").run.stages
+
+
+def test_each_pose_s_unassisted_success_is_logged(tmp_path):
+    """progress.csv has unassisted_success/POSE (the dropout episodes of each pose that ended in
+    the rollout; NaN where none did), the column the per-seed milestones read."""
+    import math
+    out = tmp_path / "u"
+    assert main(["train", "--method", "ftsr_paper", "--terrain", "flat", "--num-envs", "16", "--iterations", "3",
+                 "--no-progress", "--set", "task.episode_s=1.0", "--set", "task.assist_dropout=1.0",
+                 "--set", "ppo.num_steps=24", "--out", str(out)]) == 0
+    rows = list(csv.DictReader(open(out / "progress.csv")))
+    values = [float(r[f"unassisted_success/{p}"]) for r in rows for p in ("front", "back", "left", "right")]
+    ended = [v for v in values if not math.isnan(v)]
+    assert ended and all(0.0 <= v <= 1.0 for v in ended)
+    # the pooled figure is the per-pose ones' episode-weighted mean: between their least and most
+    for r in rows:
+        per_pose = [float(r[f"unassisted_success/{p}"]) for p in ("front", "back", "left", "right")]
+        per_pose = [v for v in per_pose if not math.isnan(v)]
+        if per_pose:
+            assert min(per_pose) <= float(r["unassisted_episode_success"]) <= max(per_pose)
