@@ -128,7 +128,7 @@ def _pm(s, digits=1):
     return f"{s['mean']:.{digits}f}" + ("" if s.get("std") is None else f" ± {s['std']:.{digits}f}")
 
 
-def write_tables(out: Path, rows, results, terrains):
+def write_tables(out: Path, rows, results):
     atomic.write_json(out / "results.json", {"rows": rows, "cells": results})
     index = [{"method": r["method"], "seed": r["seed"], "train_backend": r["backend"], "checkpoint": r["checkpoint"],
               "episodes": r["episodes"], "eval_seed": r["eval_seed"],
@@ -273,11 +273,10 @@ def compare(args) -> int:
                       "robot": robot, "sets": [list(kv) for kv in sets], "terrains": terrains,
                       "dir": str(out / "cells" / f"{method}__{backend}__s{seed}"),
                       "eval_backends": list(dict.fromkeys([backend] + list(task_backends)))})
-    for c in cells:   # every cell's recipe resolves before anything is written
-        cell_recipe(c)
+    recipes = [cell_recipe(c) for c in cells]   # every cell's recipe resolves before anything is written
     from .folder_lock import folder_lock, holder_command
     with folder_lock(out, holder_command()):
-        return _compare(out, cells, methods, backends_, terrains, executor, getattr(args, "address", None))
+        return _compare(out, cells, recipes, methods, backends_, terrains, executor, getattr(args, "address", None))
 
 
 def _started_budget(cell_dir: Path):
@@ -288,11 +287,10 @@ def _started_budget(cell_dir: Path):
         return None
 
 
-def _compare(out, cells, methods, backends_, terrains, executor, address):
+def _compare(out, cells, recipes, methods, backends_, terrains, executor, address):
     (out / "cells").mkdir(parents=True, exist_ok=True)
     todo, results = [], []
-    for c in cells:
-        r = cell_recipe(c)
+    for c, r in zip(cells, recipes):
         result = Path(c["dir"]) / "result.json"
         if not result.exists():
             started = _started_budget(Path(c["dir"]))
@@ -331,7 +329,7 @@ def _compare(out, cells, methods, backends_, terrains, executor, address):
                     f"{k} {e['success_rate']:.1f}%" for k, e in r["eval"].items()))
                 results.append(r)
     rows = summarize(results, methods, backends_, terrains)
-    write_tables(out, rows, results, terrains)
+    write_tables(out, rows, results)
     plot_success(out, cells)
     print(f"wrote {out / 'results.md'}, results.json, index.json and success_vs_steps.png")
     return 0

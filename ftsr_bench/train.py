@@ -52,7 +52,7 @@ def configs_for(method, robot, backend, terrain, num_envs, iterations, seed, set
     from .recipe import with_settings
     # the preset's settings under this call's arguments; `settings` over both
     preset = {k: v for k, v in method.settings.items()
-              if k.startswith(("task.", "ppo.")) and k[5:] not in task_kw}
+              if k.startswith("ppo.") or (k.startswith("task.") and k[5:] not in task_kw)}
     task, ppo = TaskConfig(**task_kw), PPOConfig(**ppo_kw)
     if preset or settings:   # at once: a setting may make another's value valid (rise_starts and terrain)
         task, ppo = with_settings(task, ppo, {**preset, **(settings or {})})
