@@ -87,3 +87,20 @@ def test_one_command_policy_after_its_slope_continuation_gets_up_on_slopes():
     r = _sample(ONE_COMMAND_SLOPE, "mujoco", "slope")
     assert r["success_rate"] >= 65.0, r
     assert sorted(r["per_level_success"]) == ["1", "2", "3", "4"], r
+
+
+TERRAIN_STAGE = ROOT / "checkpoints" / "ftsr_terrain_stage_s12.pt"
+
+
+def test_the_terrain_stage_policy_gets_up_on_steps_and_in_pybullet():
+    """README: the default recipe's terrain stage (from the hour policy, 1,900 iterations on slopes
+    and steps) gets up in 85.5 % of 200 step episodes and 99.0 % on PyBullet's flat ground (seed
+    777). 32 episodes on another seed: floors of 60 % on steps (~4 binomial sigmas below 85 % at
+    n = 32) and 85 % in PyBullet, every step level met."""
+    d, task_cfg, _ = checkpoint.load(TERRAIN_STAGE)
+    assert "optimizer" not in d["state"] and task_cfg.terrain == "slope+steps" and task_cfg.force.adapt_start == 0.0
+    r = _sample(TERRAIN_STAGE, "mujoco", "steps")
+    assert r["success_rate"] >= 60.0, r
+    assert sorted(r["per_level_success"]) == ["1", "2", "3", "4"], r
+    r = _sample(TERRAIN_STAGE, "pybullet", "flat")
+    assert r["success_rate"] >= 85.0, r
