@@ -22,7 +22,6 @@ mean and range over seeds per method)."""
 from __future__ import annotations
 
 import csv
-import hashlib
 import itertools
 import json
 import os
@@ -57,7 +56,7 @@ def run_cell(cell: dict) -> dict:
     import torch
     torch.set_num_threads(1)
     import baselines
-    from .checkpoint import load, locate
+    from .checkpoint import load
     from .evaluate import evaluate_checkpoint
     from .train import train
     out = Path(cell["dir"])
@@ -77,12 +76,11 @@ def run_cell(cell: dict) -> dict:
                                              num_envs=min(cell["episodes"], 100))
              for b in cell["eval_backends"] for t in cell["terrains"]}
     progress = list(csv.DictReader(open(out / "progress.csv")))
-    warm = None if run.init_from is None else locate(run.init_from)
+    started = json.loads((out / "config.json").read_text())["run"]   # the first start's record (train.run_record)
     budget = {"iterations": int(d["state"]["iteration"]), "num_envs": trained.num_envs,
               "env_steps": int(d["state"]["total_steps"]),
               "train_minutes": round(float(progress[-1]["time/train_total_s"]) / 60, 1) if progress else 0.0,
-              "init_from": run.init_from,
-              "init_from_sha256": None if warm is None else hashlib.sha256(warm.read_bytes()).hexdigest(),
+              "init_from": run.init_from, "init_from_sha256": started["init_from_sha256"],
               "stages": [{"from_iteration": st.from_iteration, "settings": st.settings} for st in run.stages]}
     res = {**{k: cell[k] for k in ("method", "backend", "seed", "episodes", "eval_seed")},
            "settings": {k: v for k, v in cell["sets"]}, "budget": budget, "checkpoint": str(ckpt), "eval": evals}

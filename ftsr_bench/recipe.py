@@ -69,15 +69,13 @@ class Stage:
         if not isinstance(self.settings, dict) or not self.settings:
             raise ValueError(f"run.stages: settings = {self.settings!r} is not valid; valid: a table of one or more "
                              "dotted settings, e.g. {\"task.terrain\" = \"slope\"}")
-        keys = schema()
-        flat = flatten(self.settings)
-        for k in flat:
-            check_key(k, keys)
-            if k.startswith("run.") and k not in STAGE_RUN_KEYS:
-                raise RecipeError(f"run.stages: setting {k} is the whole run's; valid in a stage: task.* and ppo.* "
-                                  f"keys, {', '.join(STAGE_RUN_KEYS)}")
+        settings = _checked(flatten(self.settings), schema())
+        bad = next((k for k in settings if k.startswith("run.") and k not in STAGE_RUN_KEYS), None)
+        if bad is not None:
+            raise RecipeError(f"run.stages: setting {bad} is the whole run's; valid in a stage: task.* and ppo.* "
+                              f"keys, {', '.join(STAGE_RUN_KEYS)}")
         object.__setattr__(self, "from_iteration", int(self.from_iteration))
-        object.__setattr__(self, "settings", {k: coerce(v, keys[k][0], k) for k, v in flat.items()})
+        object.__setattr__(self, "settings", settings)
 
     def learner_settings(self) -> dict:
         return {k: v for k, v in self.settings.items() if not k.startswith("run.")}
@@ -87,12 +85,10 @@ class Stage:
 
 
 def stage_configs(task, ppo, stages) -> tuple:
-    """(task, ppo, {run key: value}) of a run after `stages` (each laid over the one before)."""
-    run = {}
+    """(task, ppo) of a run after `stages` (each laid over the one before)."""
     for st in stages:
         task, ppo = with_settings(task, ppo, st.learner_settings())
-        run.update(st.run_settings())
-    return task, ppo, run
+    return task, ppo
 
 
 @dataclass(frozen=True)

@@ -317,7 +317,7 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
             if entered > len(stages):
                 raise ValueError(f"{last} is in stage {entered} of its run; the recipe given has {len(stages)} "
                                  f"stage(s); valid: the run's recipe (--config {out / 'config.json'})")
-            task_cfg, ppo_cfg, _ = stage_configs(task_cfg, ppo_cfg, stages[:entered])
+            task_cfg, ppo_cfg = stage_configs(task_cfg, ppo_cfg, stages[:entered])
             if d["method"] != method.name:   # another learner's state does not load (torch's error said only that)
                 raise ValueError(f"{last} is a {d['method']!r} run; method {method.name!r} cannot resume it; valid: "
                                  f"--method {d['method']}, or another --out for a new run")
@@ -391,7 +391,7 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
             while learner.iteration < iterations:
                 if entered < len(stages) and learner.iteration >= stages[entered].from_iteration:
                     stage = stages[entered]
-                    task_cfg, ppo_cfg, _ = stage_configs(task_cfg, ppo_cfg, [stage])
+                    task_cfg, ppo_cfg = stage_configs(task_cfg, ppo_cfg, [stage])
                     env, learner = next_stage(method, env, learner, task_cfg, ppo_cfg, seed)
                     entered += 1
                     evaluator = periodic_eval(task_cfg, True)

@@ -262,6 +262,9 @@ def test_compare_writes_results_and_resumes(tmp_path):
     ftsr = next(c for c in cells if c["method"] == "ftsr")
     assert ftsr["budget"]["iterations"] == 2 and ftsr["budget"]["num_envs"] == 8 and ftsr["budget"]["env_steps"] == 2 * 8 * 24
     assert ftsr["budget"]["init_from"] == "checkpoints/walk_pretrain_wheeled_biped.pt" and ftsr["budget"]["stages"]
+    import hashlib
+    warm = Path(__file__).resolve().parents[1] / "checkpoints" / "walk_pretrain_wheeled_biped.pt"
+    assert ftsr["budget"]["init_from_sha256"] == hashlib.sha256(warm.read_bytes()).hexdigest()
     assert ftsr["settings"] == {"ppo.entropy_coef": 0.003, "task.assist_dropout": 0.2}
     from ftsr_bench import checkpoint
     _, task, ppo = checkpoint.load(out / "cells" / "ftsr__mujoco__s0" / "checkpoint_last.pt")
