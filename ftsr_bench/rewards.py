@@ -124,11 +124,16 @@ TABLE_II: dict[str, tuple] = {
     "wheel_force": (4.0, None, None),
 }
 
-# HoST-style reward groups (for the multi-critic `host` method).
+# HoST's reward groups (the multi-critic `host` method), mapped onto this task's terms. HoST
+# (legged_gym g1 configs: reward_groups task / regu / style / target, weights 2.5 / 0.1 / 1 / 1)
+# puts the uprightness and height terms in "task", the effort terms in "regu", the posture terms
+# in "style" and the terms of holding the stand once up in "target" (post-task); here the last
+# are Table II's stage-2 velocity terms. Every Table II term is in exactly one group.
 REWARD_GROUPS = {
-    "task": ("base_height", "lin_vel", "ang_vel", "termination", "wheel_force", "height_floor"),
+    "task": ("base_height", "orientation", "termination", "wheel_force", "height_floor"),
     "regularization": ("torques", "dof_acc", "dof_vel", "action_rate", "action_smooth", "dof_energy"),
-    "style": ("orientation", "dof_pos", "leg_bias", "feet_distance", "no_fly"),
+    "style": ("dof_pos", "leg_bias", "feet_distance", "no_fly"),
+    "post_task": ("lin_vel", "ang_vel"),
 }
 
 

@@ -545,3 +545,20 @@ def test_force_0p02_is_twenty_times_the_default_beta():
     from ftsr_bench.recipe import resolve
     base, strong = resolve(method="ftsr").ppo.cost_beta, resolve(method="force_0p02").ppo.cost_beta
     assert all(s == pytest.approx(20 * b) for s, b in zip(strong, base))
+
+
+def test_host_has_hosts_four_reward_groups_and_weights():
+    """HoST's multi-critic setup: task / regularization / style / post-task critics weighted
+    2.5 / 0.1 / 1 / 1 (its g1 configs), with uprightness a task term and the stand's velocity
+    terms the post-task group; every Table II term in exactly one group."""
+    from ftsr_bench.recipe import resolve
+    from ftsr_bench.rewards import REWARD_GROUPS, TABLE_II
+    ppo = resolve(method="host").ppo
+    assert ppo.reward_groups == ("task", "regularization", "style", "post_task")
+    assert ppo.group_weights == (2.5, 0.1, 1.0, 1.0)
+    assert "orientation" in REWARD_GROUPS["task"]
+    assert set(REWARD_GROUPS["post_task"]) == {"lin_vel", "ang_vel"}
+    grouped = [t for g in ppo.reward_groups for t in REWARD_GROUPS[g]]
+    assert sorted(t for t in grouped if t in TABLE_II) == sorted(TABLE_II)
+    with pytest.raises(ValueError, match="reward_groups.*valid: task, regularization, style, post_task"):
+        type(ppo)(reward_groups=("task", "posture"), group_weights=(1.0, 1.0))

@@ -4,6 +4,8 @@ from __future__ import annotations
 import numbers
 from dataclasses import dataclass
 
+from ..rewards import REWARD_GROUPS
+
 NETWORK_PRESETS = {
     "cpu": ((256, 128, 64), (128, 64)),       # actor/critic hidden, encoder hidden
     "paper": ((512, 256, 128), (256, 128)),   # the paper's Table I
@@ -158,6 +160,8 @@ class PPOConfig:
               self.imitation_pose_draw, "'equal' unless imitation_per_pose (the draw is among per-pose FIFOs)")
         check(len(self.group_weights) == len(self.reward_groups), "group_weights", self.group_weights,
               "one weight per reward group")
+        unknown = [g for g in self.reward_groups if g not in REWARD_GROUPS]
+        check(not unknown, "reward_groups", self.reward_groups, ", ".join(REWARD_GROUPS))
         check(self.symmetry_coef >= 0, "symmetry_coef", self.symmetry_coef, ">= 0")
         check(self.symmetry in SYMMETRIES, "symmetry", self.symmetry, ", ".join(SYMMETRIES))
         check(self.update_precision in UPDATE_PRECISIONS, "update_precision", self.update_precision,
