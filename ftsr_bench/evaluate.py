@@ -12,7 +12,7 @@ from .config import DomainRandomization, TaskConfig, training_only_fields
 from .learn.config import NETWORK_PRESETS
 from .learn.networks import ActorCritic
 from .metrics import EpisodeMetrics, summarize
-from .task import FallRecoveryTask
+from .task import FINAL_STATE_FIELDS, FallRecoveryTask
 from backends.terrain import spawn_type_of
 
 EVAL_EPISODE_S = 10.0
@@ -77,20 +77,24 @@ def run_policy(ac, task, steps, as_teacher=False, metrics=None, on_step=None):
     for _ in range(steps):
         obs, _, _, _, info = task.step(policy_actions(ac, obs, as_teacher))
         if metrics is not None:
+            # the metrics need the pre-reset state of envs that just finished: the reset moved
+            # them to a new spawn (one such step read as a ~1 m jump of each wheel: E_feet ~45 cm^2
+            # for a robot standing still)
             s = task.state
-            # the metrics need the pre-reset state of envs that just finished
-            metrics.update(_pre_reset(info, "height", task.height), s.joint_pos, s.joint_vel,
-                           s.joint_torque, s.foot_pos)
+            metrics.update(_pre_reset(info, task.height, "height"),
+                           *(_pre_reset(info, getattr(s, f), f) for f in FINAL_STATE_FIELDS))
         if on_step is not None:
             on_step(task, info)
     return obs
 
 
-def _pre_reset(info, key, current):
+def _pre_reset(info, current, field):
+    """`current` (the task's state after this step's resets) with the rows of the envs that
+    finished at this step replaced by the state they finished in."""
     if "final_ids" not in info:
         return current
     out = current.copy()
-    out[info["final_ids"]] = info["final_height"]
+    out[info["final_ids"]] = info["final_height"] if field == "height" else info["final_state"][field]
     return out
 
 

@@ -217,6 +217,9 @@ def reward_inputs(task, terminated, qacc) -> RewardInputs:
         feet_force_z=s.contact_forces[:, :, 2].sum(-1), weight=task.weight)
 
 
+FINAL_STATE_FIELDS = ("joint_pos", "joint_vel", "joint_torque", "foot_pos")
+
+
 class FallRecoveryTask:
     """Batched numpy task. `step(actions)` -> (obs dict, reward, terminated, truncated, info)."""
 
@@ -492,6 +495,9 @@ class FallRecoveryTask:
             info["final_obs"]["history"] = final_hist.reshape(len(done_ids), -1)
             info["final_ids"] = done_ids
             info["final_height"] = self.height[done_ids].copy()
+            # the state the finished episodes ended in (the reset below replaces it): what the
+            # evaluation's motion metrics need for their last step
+            info["final_state"] = {f: getattr(s, f)[done_ids].copy() for f in FINAL_STATE_FIELDS}
             # what a learner needs to pick episodes to imitate: each one's help level at its end
             # and whether it was one of the first (staggered, cut-short) episodes
             info["final_assist_scale"] = self.episode_force_scale(done_ids)

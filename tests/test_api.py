@@ -73,11 +73,15 @@ def test_load_policy_reproduces_eval_on_each_shipped_checkpoint(path):
                        unactuated_steps=task.unactuated_steps)
     for _ in range(task.max_steps):
         obs, _, _, _, info = env.step(policy.act(info["groups"]))
-        h = info["height"].copy()
-        if "final_ids" in info:   # the metrics read the episode's last state, not the reset's
-            h[info["final_ids"]] = info["final_height"]
         s = task.state
-        m.update(h, s.joint_pos, s.joint_vel, s.joint_torque, s.foot_pos)
+        h, q, qd, tau, feet = (info["height"].copy(), s.joint_pos.copy(), s.joint_vel.copy(),
+                               s.joint_torque.copy(), s.foot_pos.copy())
+        if "final_ids" in info:   # the metrics read the episode's last state, not the reset's
+            ids, last = info["final_ids"], info["final_state"]
+            h[ids] = info["final_height"]
+            q[ids], qd[ids], tau[ids], feet[ids] = (last["joint_pos"], last["joint_vel"],
+                                                    last["joint_torque"], last["foot_pos"])
+        m.update(h, q, qd, tau, feet)
     env.close()
     ours = summarize(m.result())
     ref = evaluate_checkpoint(path, "mujoco", "flat", n, seed=seed, num_envs=n)

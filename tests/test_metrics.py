@@ -92,3 +92,35 @@ def test_eval_protocol_ignores_training_only_options():
     t = FallRecoveryTask(cfg)
     assert np.all(t.t == 0)
     assert np.array_equal(t.backend.act.vmax, np.tile(t.backend.act.vmax0, (8, 1)))   # the robot's motors
+
+
+class _ZeroPolicy:
+    """Zero actions for every env (run_policy's deterministic path)."""
+    def act_mean(self, g):
+        import torch
+        return torch.zeros(len(g["policy"]), 8)
+
+
+class _Recorder:
+    def __init__(self):
+        self.feet, self.q = [], []
+
+    def update(self, height, joint_pos, joint_vel, joint_torque, foot_pos):
+        self.feet.append(foot_pos.copy())
+        self.q.append(joint_pos.copy())
+
+
+def test_the_metrics_read_the_state_a_finished_episode_ended_in():
+    """At the step an episode ends the task resets that env to a new spawn; the metrics must get
+    the state it ended in. Read after the reset, that last step was a jump of each wheel from the
+    lying robot to the spawn above it, which E_feet squared (~45 cm^2 for a robot standing still)."""
+    from ftsr_bench.config import TaskConfig
+    from ftsr_bench.evaluate import run_policy
+    from ftsr_bench.task import FallRecoveryTask
+    task = FallRecoveryTask(TaskConfig(num_envs=2, randomize=False, pose="back", assist="none", episode_s=1.0))
+    rec = _Recorder()
+    run_policy(_ZeroPolicy(), task, task.max_steps, metrics=rec)   # the last step ends both episodes
+    step = lambda a, b: np.abs(a - b).max() * 100.0  # noqa: E731 - cm
+    assert step(rec.feet[-1], rec.feet[-2]) < 0.5    # the lying robot's last step, not a jump
+    assert step(task.state.foot_pos, rec.feet[-2]) > 2.0    # what the reset put there instead
+    assert np.abs(rec.q[-1] - rec.q[-2]).max() < 0.05
