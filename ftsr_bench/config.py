@@ -104,6 +104,12 @@ class TaskConfig:
     spawn_type: str | None = None        # eval: spawn only on tiles of this terrain type
     stagger_start: bool = training_only(False)          # training: first episodes start at a random time step
     initial_stage: int = 0               # stage the schedule starts in (continuing from weights)
+    # the reward stage of an episode once it has stood (risen above h_succ, not fallen below
+    # h_fall since), whatever the rollout's stage; None = the rollout's stage for every env (the
+    # paper). Why: with the recipe's stage_heights the 1 -> 2 rule never passes (h2 0.70 m is
+    # above the 0.66-0.68 m the robot stands at), so r^w, the stage that teaches standing still,
+    # never comes and the policies spin once up (docs/notebook/default_recipe.md)
+    stood_reward_stage: int | None = training_only(None)
     # the stage heights h1, h2, h3 (m): each stage's target h_cmd and the 2/3 rule's thresholds
     # (StageSchedule); None = the robot's (RobotSpec.stage_heights). Why: the wheeled biped's
     # h2 = 0.60 m lies below its 0.65 m success height, and stage 1's height kernel is wide there
@@ -263,6 +269,8 @@ class TaskConfig:
             bad("restitution_combine", self.restitution_combine, ", ".join(RESTITUTION_COMBINE))
         if self.initial_stage not in (0, 1, 2):
             bad("initial_stage", self.initial_stage, "0, 1, 2")
+        if self.stood_reward_stage not in (None, 0, 1, 2):
+            bad("stood_reward_stage", self.stood_reward_stage, "None, 0, 1, 2")
         if self.stage_heights is not None and not (
                 len(self.stage_heights) == 3 and 0 < self.stage_heights[0] < self.stage_heights[1]
                 < self.stage_heights[2] <= 2.0):

@@ -61,6 +61,8 @@ Training-only options (`TaskConfig`; the evaluation protocol switches them all o
 |                  | "end_height" (base above h_succ at its end) or "rose_and_held" (the      |
 |                  | evaluation's rule: rose above h_succ, never below h_fall afterwards)     |
 | initial_stage    | stage the reward schedule starts in (continuing a staged run)            |
+| stood_reward_stage | an episode's reward stage once it has stood (risen above h_succ, not   |
+|                  | fallen below h_fall since); None = the rollout's stage for every env     |
 | stage_heights    | h1, h2, h3 (m) in place of the robot's: each stage's target and the 2/3  |
 |                  | rule's thresholds (StageSchedule)                                        |
 | reward_weights   | (term, w0, w1, w2) rows in place of Table II's (None = off in a stage),  |
@@ -327,6 +329,15 @@ class FallRecoveryTask:
         self.obs = obs
         return obs
 
+    def reward_stages(self) -> np.ndarray:
+        """Each env's reward stage (N,): the rollout's (StageSchedule), or, where an episode has
+        stood (TaskConfig.stood_reward_stage), the later of it and that stage."""
+        stages = np.full(self.num_envs, self.stage)
+        later = self.cfg.stood_reward_stage
+        if later is not None and later > self.stage:
+            stages[self._ep_rose & ~self._ep_fell_after] = later
+        return stages
+
     def episode_succeeded(self, ids, final_height):
         """Which finished episodes `ids` count as successes (TaskConfig.episode_success): the base
         above h_succ at the end, or the evaluation's rule (rose above h_succ, never below h_fall
@@ -474,7 +485,7 @@ class FallRecoveryTask:
         # rewards
         qacc = (s.joint_vel - self.last_qvel) / POLICY_DT
         self.last_qvel[:] = s.joint_vel
-        reward, terms = self.rewards.compute(reward_inputs(self, terminated, qacc), np.full(n, self.stage),
+        reward, terms = self.rewards.compute(reward_inputs(self, terminated, qacc), self.reward_stages(),
                                              self.pose_idx)
         costs = assist_costs(self.force, self.torque, c.force)
         h1, h2 = self.schedule.heights[0], self.schedule.heights[1]

@@ -660,3 +660,26 @@ def test_reward_weights_replace_table_ii_rows():
     for bad_weight in (float("nan"), float("inf"), True, "1"):   # a bool or a string is not a weight
         with pytest.raises(ValueError, match="reward_weights"):
             TaskConfig(reward_weights=(("no_fly", bad_weight, 1.0, 1.0),))
+
+
+def test_stood_reward_stage_gives_a_standing_episode_the_stand_s_reward():
+    """stood_reward_stage=2: an episode that has risen above h_succ (here: reset standing) is
+    rewarded with r^w's weights (its velocity-tracking terms are on) while the rollout's stage
+    stays 1; without it every env has the rollout's stage, and r^w's terms are off in stage 1."""
+    def first_steps(stood):
+        t = FallRecoveryTask(TaskConfig(num_envs=4, randomize=False, standing_reset=True, unactuated_s=0.0,
+                                        assist="none", initial_stage=1, stood_reward_stage=stood))
+        for _ in range(3):
+            *_, info = t.step(np.zeros((4, 8)))
+        return t, info
+    t, info = first_steps(2)
+    assert t.stage == 1 and np.all(t._ep_rose) and list(t.reward_stages()) == [2, 2, 2, 2]
+    assert np.all(info["terms"]["lin_vel"] > 0) and np.all(info["terms"]["ang_vel"] > 0)
+    t, info = first_steps(None)
+    assert list(t.reward_stages()) == [1, 1, 1, 1]
+    assert np.all(info["terms"]["lin_vel"] == 0) and np.all(info["terms"]["ang_vel"] == 0)
+    t._ep_fell_after[:2] = True          # risen and fallen again: back to the rollout's stage
+    t.cfg = dataclasses.replace(t.cfg, stood_reward_stage=2)
+    assert list(t.reward_stages()) == [1, 1, 2, 2]
+    with pytest.raises(ValueError, match="stood_reward_stage 3 is not valid; valid choices: None, 0, 1, 2"):
+        TaskConfig(stood_reward_stage=3)
