@@ -77,6 +77,18 @@ def _iteration_time(row: dict) -> float:
     return float(row.get("time/collection", 0.0)) + float(row.get("time/update", 0.0))
 
 
+def _after_last_event_file(tb_dir):
+    """Wait, if need be, until the clock's second is past every event file's in tb_dir.
+    TensorBoard reads a directory's event files in name order, and a name is the creation second
+    then a per-process counter compared as text ("...10" before "...9"): a resume's file made in
+    the same second as the run's could be read first, and its purge step would not drop the old
+    events (only a resume within a second of the run's start does this, as in the tests)."""
+    stamps = [int(f.name.split(".")[3]) for f in Path(tb_dir).glob("events.out.tfevents.*")
+              if len(f.name.split(".")) > 3 and f.name.split(".")[3].isdigit()]
+    if stamps and time.time() < max(stamps) + 1:
+        time.sleep(max(stamps) + 1 - time.time())
+
+
 class Logger:
     def __init__(self, out: Path, resume: bool, start_iteration: int = 0):
         self.out = out
@@ -96,6 +108,8 @@ class Logger:
             # a resume re-runs the iterations after its checkpoint: purge_step drops their
             # old events, as _truncate drops their CSV rows
             self._catch_tb_thread_errors()   # before its thread starts
+            if resume:
+                _after_last_event_file(tb_dir)
             self.tb = SummaryWriter(str(tb_dir), purge_step=start_iteration + 1 if resume else None)
         except Exception:  # noqa: BLE001 - TensorBoard is optional at run time
             self.tb = None
