@@ -78,8 +78,8 @@ def run_policy(ac, task, steps, as_teacher=False, metrics=None, on_step=None):
         obs, _, _, _, info = task.step(policy_actions(ac, obs, as_teacher))
         if metrics is not None:
             # the metrics need the pre-reset state of envs that just finished: the reset moved
-            # them to a new spawn (one such step read as a ~1 m jump of each wheel: E_feet ~45 cm^2
-            # for a robot standing still)
+            # them to a new spawn (read after it, that step was a jump of each wheel to the spawn:
+            # E_feet ~45 cm^2 for a robot standing still)
             s = task.state
             metrics.update(_pre_reset(info, task.height, "height"),
                            *(_pre_reset(info, getattr(s, f), f) for f in FINAL_STATE_FIELDS))

@@ -329,13 +329,19 @@ class FallRecoveryTask:
         self.obs = obs
         return obs
 
+    @property
+    def stood(self) -> np.ndarray:
+        """Per env (N,): this episode has risen above h_succ and not dropped below h_fall since
+        (the evaluation's success rule, so far)."""
+        return self._ep_rose & ~self._ep_fell_after
+
     def reward_stages(self) -> np.ndarray:
         """Each env's reward stage (N,): the rollout's (StageSchedule), or, where an episode has
         stood (TaskConfig.stood_reward_stage), the later of it and that stage."""
         stages = np.full(self.num_envs, self.stage)
         later = self.cfg.stood_reward_stage
         if later is not None and later > self.stage:
-            stages[self._ep_rose & ~self._ep_fell_after] = later
+            stages[self.stood] = later
         return stages
 
     def episode_succeeded(self, ids, final_height):
@@ -343,7 +349,7 @@ class FallRecoveryTask:
         above h_succ at the end, or the evaluation's rule (rose above h_succ, never below h_fall
         afterwards). Call before the envs are reset."""
         if self.cfg.episode_success == "rose_and_held":
-            return self._ep_rose[ids] & ~self._ep_fell_after[ids]
+            return self.stood[ids]
         return final_height > self.spec.success_height
 
     def _reset(self, ids):

@@ -83,8 +83,8 @@ def _after_last_event_file(tb_dir):
     then a per-process counter compared as text ("...10" before "...9"): a resume's file made in
     the same second as the run's could be read first, and its purge step would not drop the old
     events (only a resume within a second of the run's start does this, as in the tests)."""
-    stamps = [int(f.name.split(".")[3]) for f in Path(tb_dir).glob("events.out.tfevents.*")
-              if len(f.name.split(".")) > 3 and f.name.split(".")[3].isdigit()]
+    parts = [f.name.split(".") for f in Path(tb_dir).glob("events.out.tfevents.*")]
+    stamps = [int(p[3]) for p in parts if len(p) > 3 and p[3].isdigit()]
     if stamps and time.time() < max(stamps) + 1:
         time.sleep(max(stamps) + 1 - time.time())
 
