@@ -6,9 +6,14 @@
 | E_feet   | sum over wheels/feet of squared displacement (cm^2) per step after standing,   |
 |          | divided by (standing steps + 1) (HoST's definition)                             |
 | E_smth   | mean over actuated steps of sum_j (q_t - 2 q_{t-1} + q_{t-2})^2 * 180/pi,       |
-|          | the true second difference (HoST's code takes a first difference), leg joints  |
+|          | leg joints (HoST's: all of the G1's joints)                                     |
 | E_engy   | sum over the steps before standing of sum_j |qdot_j| |tau_j| * dt (J): a sum    |
 |          | per episode, as HoST's evaluation code computes it (not a mean per step)        |
+
+HoST's evaluation code (OpenRobotLab/HoST, `scripts/eval/eval_ground.py`) also averages the
+three motion metrics over every episode, a failed one counting 0 for E_feet; here they are
+means over the successful episodes, and None without one, as the FTSR paper's table prints "/"
+for its 0 % rows.
 
 Besides the success rate, `summarize` splits the failures (why: a policy that rises and then
 drops its stand reads like one that never rose, and the two need different fixes):
