@@ -114,13 +114,12 @@ def test_routing_gradients_and_student_mse():
     assert losses[-1] < 0.5 * losses[0]
 
 
-@pytest.mark.parametrize("evaluate_between,noise_correlation", [(False, 0.0), (True, 0.0), (False, 0.9)])
-def test_resume_is_bit_exact(tmp_path, evaluate_between, noise_correlation):
+@pytest.mark.parametrize("evaluate_between", [False, True])
+def test_resume_is_bit_exact(tmp_path, evaluate_between):
     """A resumed learner repeats the next iteration bit for bit; with `evaluate_between` the
-    original also runs a periodic evaluation (`--eval-every`) before it, which must not change it;
-    with correlated exploration noise its AR(1) state comes back from the file too."""
+    original also runs a periodic evaluation (`--eval-every`) before it, which must not change it."""
     from ftsr_bench.train import PeriodicEval, save_checkpoint
-    env, a = _small_learner(seed=3, noise_correlation=noise_correlation)
+    env, a = _small_learner(seed=3)
     a.iterate()
     m = baselines.get("ftsr_paper")
     save_checkpoint(a, m, env.cfg, a.cfg, tmp_path / "c.pt")
@@ -230,31 +229,6 @@ def test_a_checkpoint_rebuilds_the_network_it_was_saved_from(tmp_path, task_chan
     obs["is_student"] = torch.ones(4, dtype=torch.bool)
     with torch.no_grad():
         assert torch.equal(ac.act_mean(obs), a.policy.act_mean(obs))
-
-
-@pytest.mark.parametrize("rho", [0.0, 0.9])
-def test_exploration_noise_is_an_ar1_process_with_unit_marginals_restarted_at_resets(rho):
-    """PPOConfig.noise_correlation rho: consecutive noise draws of an env correlate by rho,
-    each draw stays N(0, 1) (the density PPO's ratio uses), and an env whose episode starts
-    gets a draw independent of its last one."""
-    env, a = _small_learner(seed=5, noise_correlation=rho)
-    zeros = torch.zeros(a.num_envs, a.action_dim)
-    a._noise_fresh[:] = False
-    eps = torch.stack([a.exploration_noise(zeros) for _ in range(3000)])[100:]   # (T, N, A)
-    x, y = eps[:-1].flatten(), eps[1:].flatten()
-    assert abs(float(eps.std()) - 1.0) < 0.03 and abs(float(eps.mean())) < 0.03
-    assert abs(float(torch.corrcoef(torch.stack([x, y]))[0, 1]) - rho) < 0.03
-    # every env restarted at each step: consecutive draws independent whatever rho
-    pairs = []
-    for _ in range(1000):
-        last = a.exploration_noise(zeros).clone()
-        a._noise_fresh[:] = True
-        pairs.append((last, a.exploration_noise(zeros)))
-        a._noise_fresh[:] = False
-    x = torch.stack([p[0] for p in pairs]).flatten()
-    y = torch.stack([p[1] for p in pairs]).flatten()
-    assert abs(float(torch.corrcoef(torch.stack([x, y]))[0, 1])) < 0.05
-    env.close()
 
 
 def test_std_cannot_go_negative_or_underflow():
@@ -426,9 +400,6 @@ def test_config_validation():
     for name, value in (("num_steps", 24.5), ("epochs", True), ("minibatches", 4.0)):
         with pytest.raises(ValueError, match=rf"PPOConfig.{name} = {value!r} is not valid; valid: an integer"):
             PPOConfig(**{name: value})
-    for rho in (1.0, -0.1):
-        with pytest.raises(ValueError, match=rf"PPOConfig.noise_correlation = {rho!r} is not valid; valid: \[0, 1\)"):
-            PPOConfig(noise_correlation=rho)
     assert standardize(torch.tensor([1.0, 3.0])).tolist() == pytest.approx([-0.7071, 0.7071], abs=1e-3)
 
 

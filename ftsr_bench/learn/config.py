@@ -75,12 +75,6 @@ class PPOConfig:
     # log(max_std) after every optimizer step, so the gradient that would lower it still acts
     max_std: float | None = None
     normalize_obs: bool = True
-    # rho of the exploration noise, an AR(1) process per env: eps_t = rho eps_{t-1} +
-    # sqrt(1 - rho^2) xi_t, xi ~ N(0, I), a fresh draw at each episode's start; the action is
-    # mean + std eps_t. Each action's marginal stays N(mean, std), the log-probability PPO uses.
-    # 0 = white noise, independent per step. Why: a rise is a push sustained over 10-25 steps,
-    # and white noise moves its mean by only std / sqrt(steps)
-    noise_correlation: float = 0.0
     # FTSR
     # one per constraint (C1 force, C2 torque). The paper uses 0.001 at 8000 iterations x 4000
     # envs; at this suite's CPU budget (~10x fewer samples) 0.001 left the cost ~10 % of the
@@ -151,7 +145,6 @@ class PPOConfig:
         check(self.latent_dim >= 1, "latent_dim", self.latent_dim, ">= 1")
         check(0 < self.lr_min <= self.lr_max and self.student_lr > 0, "lr_min/lr_max/student_lr",
               (self.lr_min, self.lr_max, self.student_lr), "0 < lr_min <= lr_max, student_lr > 0")
-        check(0 <= self.noise_correlation < 1, "noise_correlation", self.noise_correlation, "[0, 1)")
         check(self.init_std > 0 and self.min_std > 0, "init_std/min_std", (self.init_std, self.min_std), "> 0")
         check(self.max_std is None or self.max_std >= self.min_std, "max_std", self.max_std,
               f"None or >= min_std ({self.min_std})")

@@ -106,10 +106,6 @@ class PPO:
         self.mirror = self._mirror_maps(vec_env) if cfg.symmetry == "augment" else None
         self.iteration = 0
         self.total_steps = 0
-        # the exploration noise's AR(1) state (PPOConfig.noise_correlation) and which envs start
-        # an episode at the next step (a fresh draw there)
-        self._noise = None
-        self._noise_fresh = torch.ones(self.num_envs, 1, dtype=torch.bool, device=self.device)
         self._ep_return = np.zeros(self.num_envs)
         self._ep_length = np.zeros(self.num_envs, dtype=np.int64)
         self.episode_returns: list[float] = []   # completed episodes (undiscounted, env reward)
@@ -198,7 +194,7 @@ class PPO:
                 obs_m = self.mirrored_groups(obs)
                 self.policy.update_normalizers({k: torch.cat([v, obs_m[k]]) for k, v in obs.items()})
             mean, std, values = self.policy(obs)
-            a = mean + std * self.exploration_noise(mean)
+            a = mean + std * torch.randn_like(mean)
             logp = gaussian_logp(a, mean, std)
             nobs, reward, term, trunc, info = self.env.step(self._env_action(a))
             self._on_step(obs, a, info)
@@ -207,7 +203,6 @@ class PPO:
             nxt = self._groups(nobs, info)
             done = np.logical_or(term, trunc)
             ids = np.flatnonzero(done)
-            self._noise_fresh = torch.as_tensor(done, device=self.device).view(-1, 1)
             self._ep_return += np.asarray(reward, dtype=np.float64)
             self._ep_length += 1
             for i in ids:
@@ -236,20 +231,6 @@ class PPO:
         out = {k: (torch.stack(v) if k != "obs" and v[0] is not None else v) for k, v in buf.items()}
         out["obs"] = {k: torch.stack([o[k] for o in buf["obs"]]) for k in buf["obs"][0]}
         return out
-
-    def exploration_noise(self, mean):
-        """eps_t of the rollout's actions a = mean + std eps_t: white N(0, I) draws, or with
-        `noise_correlation` rho the AR(1) process eps_t = rho eps_{t-1} + sqrt(1 - rho^2) xi_t,
-        restarted from a fresh draw in every env whose episode starts at this step. Either way
-        each eps_t is N(0, I) marginally, so gaussian_logp(a, mean, std) is the action's density."""
-        xi = torch.randn_like(mean)
-        rho = self.cfg.noise_correlation
-        if rho == 0:
-            return xi
-        if self._noise is not None:
-            xi = torch.where(self._noise_fresh, xi, rho * self._noise + (1.0 - rho ** 2) ** 0.5 * xi)
-        self._noise = xi
-        return xi
 
     def _on_step(self, obs, actions, info):
         """Each step, before the episode-end handling: the observations acted on, the actions, the step's info."""
@@ -486,8 +467,6 @@ class PPO:
                 "student_optimizer": self.student_optimizer.state_dict() if self.student_optimizer else None,
                 "lr": self.lr, "iteration": self.iteration, "total_steps": self.total_steps,
                 "ppo_config": asdict(self.cfg), "torch_rng": torch.get_rng_state(),
-                "exploration_noise": None if self._noise is None else
-                {"eps": self._noise.cpu(), "fresh": self._noise_fresh.cpu()},
                 # the logged episode/return_mean and length_mean: without the running episodes'
                 # sums a resumed run's log read partial episodes (length 12 where the run had 289)
                 "episode_log": {"return": self._ep_return.tolist(), "length": self._ep_length.tolist(),
@@ -543,10 +522,6 @@ class PPO:
             g["lr"] = self.lr
         self.iteration, self.total_steps = int(d["iteration"]), int(d["total_steps"])
         torch.set_rng_state(d["torch_rng"])
-        noise = d.get("exploration_noise")
-        if noise is not None and self.cfg.noise_correlation > 0 and len(noise["eps"]) == self.num_envs:
-            self._noise = noise["eps"].to(self.device)
-            self._noise_fresh = noise["fresh"].to(self.device)
         if "episode_log" in d:   # checkpoints from before it: the log's episode means restart
             log = d["episode_log"]
             self._ep_return = np.asarray(log["return"], dtype=np.float64)
