@@ -65,6 +65,9 @@ def _tuples(d, cls):
         d = drop_removed(d, "task.", "checkpoint")
         if isinstance(d.get("force"), dict):
             d = {**d, "force": drop_removed(d["force"], "task.force.", "checkpoint")}
+    if cls is PPOConfig:
+        from .recipe import drop_removed
+        d = drop_removed(d, "ppo.", "checkpoint")
     for f in dataclasses.fields(cls):
         if f.name not in d:
             continue

@@ -429,6 +429,29 @@ def test_checkpoints_from_before_the_contact_rules_load_as_trained(tmp_path):
     assert (cfg.friction_combine, cfg.restitution_combine) == ("robot", "robot")
 
 
+def test_a_checkpoint_trained_with_a_removed_learner_setting_is_refused_where_it_was_on(tmp_path):
+    """A checkpoint whose PPOConfig holds a setting since removed (correlated exploration noise,
+    docs/notebook/removed.md) loads where it was off and is refused, the key named, where on."""
+    from ftsr_bench.learn.config import PPOConfig
+    from ftsr_bench.train import save_checkpoint
+    env, a = _small_learner()
+    plain = checkpoint._plain
+    for rho in (0.0, 0.9):
+        def with_noise(c, rho=rho):
+            d = plain(c)
+            return {**d, "noise_correlation": rho} if isinstance(c, PPOConfig) else d
+        path = tmp_path / f"rho{rho}.pt"
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(checkpoint, "_plain", with_noise)
+            save_checkpoint(a, baselines.get("ftsr_paper"), env.cfg, a.cfg, path)
+        if rho == 0.0:
+            assert checkpoint.load(path)[2] == a.cfg
+        else:
+            with pytest.raises(checkpoint.CheckpointError, match="ppo.noise_correlation = 0.9, a mechanism removed"):
+                checkpoint.load(path)
+    env.close()
+
+
 def test_checkpoints_keep_their_dr_ranges_and_older_ones_load_the_table(tmp_path):
     """`TaskConfig.dr` round-trips through a checkpoint (ranges back as tuples); a checkpoint
     written before the field existed loads the paper's table, which it was trained with."""

@@ -201,7 +201,7 @@ def test_every_method_preset_sets_keys_of_the_schema():
 
 def test_removed_mechanisms_read_where_off_and_are_refused_where_on(tmp_path):
     """A run record or checkpoint from before the removals (stall step, lift form, withdrawal by
-    height, low-help banking) reads as before where those were off; one that used them is
+    height, low-help banking, correlated exploration noise) reads as before where those were off; one that used them is
     refused with the key named; their former options point to why."""
     import tomllib
 
@@ -216,6 +216,13 @@ def test_removed_mechanisms_read_where_off_and_are_refused_where_on(tmp_path):
         (tmp_path / "bad.json").write_text(json.dumps(bad))
         with pytest.raises(RecipeError, match=f"sets task.force.{key} = {value!r}, a mechanism removed"):
             resolve(tmp_path / "bad.json")
+    noisy = json.loads((ROOT / "docs/notebook/run_records/n21/config.json").read_text())
+    assert noisy["ppo"]["noise_correlation"] == 0.9
+    with pytest.raises(RecipeError, match="sets ppo.noise_correlation = 0.9, a mechanism removed"):
+        resolve(ROOT / "docs/notebook/run_records/n21/config.json")
+    noisy["ppo"]["noise_correlation"] = 0.0
+    (tmp_path / "white.json").write_text(json.dumps(noisy))
+    assert resolve(tmp_path / "white.json").ppo.desired_kl == 0.02
     d, task, ppo = checkpoint.load(ROOT / "checkpoints/ftsr_hour_flat_s12.pt")   # saved with them, off
     assert task.force.schedule == "adaptive"
     text = (ROOT / "configs" / "ftsr_hour_flat.toml").read_text()
