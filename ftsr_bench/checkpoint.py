@@ -60,14 +60,11 @@ def _plain(x):
 def _tuples(d, cls):
     """Rebuild a frozen dataclass from plain values (lists back to tuples)."""
     kw = {}
-    if cls is TaskConfig:   # settings since removed: read where they were off, refused where on
+    if cls in (TaskConfig, PPOConfig):   # settings since removed: read where they were off, refused where on
         from .recipe import drop_removed
-        d = drop_removed(d, "task.", "checkpoint")
+        d = drop_removed(d, "task." if cls is TaskConfig else "ppo.", "checkpoint")
         if isinstance(d.get("force"), dict):
             d = {**d, "force": drop_removed(d["force"], "task.force.", "checkpoint")}
-    if cls is PPOConfig:
-        from .recipe import drop_removed
-        d = drop_removed(d, "ppo.", "checkpoint")
     for f in dataclasses.fields(cls):
         if f.name not in d:
             continue
