@@ -154,13 +154,6 @@ class TaskConfig:
     # zero and the wrench is appended to the critic state s_t instead (asymmetric actor-critic:
     # the actor cannot tell how much help an episode has, the value estimate can)
     assist_observed: str = "teacher"
-    # training, with assist_observed = "critic": the fraction of episodes (drawn at each reset) in
-    # which the teacher's six slots show the wrench as well. Why: with the help in view every
-    # failing seed's teacher rose under help and not without it (its unassisted input is the
-    # zero slots of the dropout episodes, where it learned to lie still), yet those runs learned
-    # the front rise; with the help out of view the back and side rises carried over to no help
-    # and the front's did not (docs/notebook/default_recipe.md)
-    assist_shown_share: float = training_only(0.0)
     # training: fraction of resets that start part-way up one of the policy's own earlier assisted
     # rises (a state drawn from a FIFO of `rise_start_capacity` recorded states, rise_starts.py),
     # unassisted and without the unactuated window: reference-state initialization from the
@@ -270,11 +263,6 @@ class TaskConfig:
             bad("rise_start_capacity", self.rise_start_capacity, "1..10000000")
         if self.assist_observed not in ASSIST_OBSERVERS:
             bad("assist_observed", self.assist_observed, ", ".join(ASSIST_OBSERVERS))
-        if not 0.0 <= self.assist_shown_share <= 1.0 or (self.assist_shown_share > 0
-                                                         and self.assist_observed != "critic"):
-            bad("assist_shown_share", self.assist_shown_share,
-                "0..1, and above 0 only with assist_observed 'critic' (the critic must see the help "
-                "the teacher is not shown)")
         if self.friction_combine not in FRICTION_COMBINE:
             bad("friction_combine", self.friction_combine, ", ".join(FRICTION_COMBINE))
         if self.restitution_combine not in RESTITUTION_COMBINE:

@@ -32,8 +32,7 @@ Observation groups (wheeled biped sizes; J joints, L leg joints, F feet):
 `s_t` critic state (191 = 187 + 1 + 3): base z minus the ground height at 17 x 11 points
 (x in [-0.8, 0.8], y in [-0.5, 0.5], 0.1 m, base-yaw frame; clipped to [-1, 1.5] m), base
 height (m), true base linear velocity in the body frame (m/s). With `assist_observed="critic"`
-the assist wrench's six slots move from x_t (left zero there) to the end of s_t (197), and
-`assist_shown_share` is the fraction of training episodes whose x_t shows them as well.
+the assist wrench's six slots move from x_t (left zero there) to the end of s_t (197).
 
 Student input: the last H = 5 `o_t`, oldest first, zeroed at reset, one frame per step.
 
@@ -180,7 +179,8 @@ def observe(task, ids) -> dict:
     critic_sees_wrench = task.cfg.assist_observed == "critic"
     teacher = np.concatenate([
         s.contact_forces[ids].reshape(len(ids), -1) * 0.01, task.height[ids, None], rel, q,
-        s.base_lin_vel[ids], s.base_ang_vel[ids] * 0.25, wrench * task.assist_shown[ids, None]], -1)
+        s.base_lin_vel[ids], s.base_ang_vel[ids] * 0.25,
+        np.zeros_like(wrench) if critic_sees_wrench else wrench], -1)
     yaw = yaw_of(q)
     gx, gy = _GRID
     cy, sy = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
@@ -290,8 +290,6 @@ class FallRecoveryTask:
         self.history = np.zeros((n, cfg.history, self.obs_dim))
         self.pose_idx = np.zeros(n, dtype=np.int64)
         self.assist_on = np.ones(n, dtype=bool)
-        # whether the teacher's six wrench slots show this episode's help (assist_observed, assist_shown_share)
-        self.assist_shown = np.full(n, cfg.assist_observed == "teacher")
         self.assist_offset = np.zeros(n)       # per-episode v of assist_spread: s_env = max(0, s - spread v)
         self.in_first_episode = np.ones(n, dtype=bool)
         # the evaluation's success rule per running episode (TaskConfig.episode_success
@@ -390,8 +388,6 @@ class FallRecoveryTask:
         # assist spread: the episodes span the levels between s - spread and s, so the ones just
         # below the level the policy still needs are always there to learn from
         self.assist_offset[ids] = self.rng.random(k) if c.assist_spread > 0 else 0.0
-        if c.assist_shown_share > 0:
-            self.assist_shown[ids] = self.rng.random(k) < c.assist_shown_share
         self._ep_rose[ids] = False
         self._ep_fell_after[ids] = False
         self.rises.reset(self, ids)

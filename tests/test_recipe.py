@@ -154,8 +154,7 @@ def test_the_evaluation_protocol_is_the_schema_s_training_only_fields_at_their_d
                          assist_motor_speed=2.0, history=3, action_clip=3.0, initial_stage=1,
                          force=dataclasses.replace(TaskConfig().force, schedule="adaptive",
                                                    adapt_statistic="episode_success"),
-                         assist_split_below=0.2, stood_reward_stage=2, assist_observed="critic",
-                         assist_shown_share=0.5)
+                         assist_split_below=0.2, stood_reward_stage=2)
     ev = eval_config(trained, "mujoco", "flat", 8, 0)
     marked = training_only_fields()
     assert {"assist_dropout", "rise_starts", "stage_heights", "pose_curriculum", "stagger_start"} <= set(marked)
@@ -224,6 +223,10 @@ def test_removed_mechanisms_read_where_off_and_are_refused_where_on(tmp_path):
     noisy["ppo"]["noise_correlation"] = 0.0
     (tmp_path / "white.json").write_text(json.dumps(noisy))
     assert resolve(tmp_path / "white.json").ppo.desired_kl == 0.02
+    mixed = ROOT / "docs/notebook/run_records/cm22/config.json"   # the help shown to the teacher in half the episodes
+    assert json.loads(mixed.read_text())["task"]["assist_shown_share"] == 0.5
+    with pytest.raises(RecipeError, match="sets task.assist_shown_share = 0.5, a mechanism removed"):
+        resolve(mixed)
     d, task, ppo = checkpoint.load(ROOT / "checkpoints/ftsr_hour_flat_s12.pt")   # saved with them, off
     assert task.force.schedule == "adaptive"
     text = (ROOT / "configs" / "ftsr_hour_flat.toml").read_text()

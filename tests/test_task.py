@@ -127,31 +127,6 @@ def test_assist_wrench_is_observed_by_the_teacher_or_by_the_critic_only():
         TaskConfig(assist_observed="actor")
 
 
-def test_assist_shown_share_shows_the_help_to_the_teacher_in_that_share_of_episodes():
-    """With assist_observed="critic" and assist_shown_share p, each episode's x_t shows the
-    wrench with probability p (drawn at its reset) and reads zero otherwise, while s_t carries
-    it in every episode; p > 0 without the critic seeing the help is refused."""
-    n = 64
-    t = FallRecoveryTask(TaskConfig(num_envs=n, randomize=False, pose="back", assist_observed="critic",
-                                    assist_shown_share=0.5, seed=3))
-    t.schedule.stage = 1
-    for _ in range(40):
-        o, *_ = t.step(np.zeros((n, 8)))
-    wrench = np.concatenate([t.force / t.cfg.force.f_max, t.torque / t.cfg.force.t_max], -1)
-    assert np.all(wrench[:, 2] > 0.5)
-    shown = np.abs(o["teacher"][:, -6:]).sum(1) > 0
-    assert 16 <= shown.sum() <= 48, shown.sum()          # Binomial(64, 0.5): 5.3 sigma either side
-    assert np.array_equal(shown, t.assist_shown)
-    assert np.allclose(o["teacher"][shown, -6:], wrench[shown]) and np.all(o["teacher"][~shown, -6:] == 0)
-    assert np.allclose(o["critic"][:, -6:], wrench)
-    t._reset(np.arange(n))         # a fresh draw per episode
-    assert not np.array_equal(shown, t.assist_shown)
-    with pytest.raises(ValueError, match="assist_shown_share 0.5 is not valid.*assist_observed 'critic'"):
-        TaskConfig(assist_shown_share=0.5)
-    with pytest.raises(ValueError, match="assist_shown_share 1.5 is not valid"):
-        TaskConfig(assist_observed="critic", assist_shown_share=1.5)
-
-
 def test_parallel_api():
     from pettingzoo.test import parallel_api_test
     env = ftsr_bench.make_parallel_env(num_envs=8, episode_s=1.0)
