@@ -60,9 +60,10 @@ def _plain(x):
 def _tuples(d, cls):
     """Rebuild a frozen dataclass from plain values (lists back to tuples)."""
     kw = {}
-    if cls in (TaskConfig, PPOConfig):   # settings since removed: read where they were off, refused where on
+    prefix = {TaskConfig: "task.", PPOConfig: "ppo."}.get(cls)
+    if prefix:   # settings since removed: read where they were off, refused where on
         from .recipe import drop_removed
-        d = drop_removed(d, "task." if cls is TaskConfig else "ppo.", "checkpoint")
+        d = drop_removed(d, prefix, "checkpoint")
         if isinstance(d.get("force"), dict):
             d = {**d, "force": drop_removed(d["force"], "task.force.", "checkpoint")}
     for f in dataclasses.fields(cls):

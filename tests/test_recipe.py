@@ -201,8 +201,9 @@ def test_every_method_preset_sets_keys_of_the_schema():
 
 def test_removed_mechanisms_read_where_off_and_are_refused_where_on(tmp_path):
     """A run record or checkpoint from before the removals (stall step, lift form, withdrawal by
-    height, low-help banking, correlated exploration noise) reads as before where those were off;
-    one that used them is refused with the key named; their former options point to why."""
+    height, low-help banking, correlated exploration noise, the help shown to the teacher in a
+    share of episodes) reads as before where those were off; one that used them is refused with
+    the key named; their former options point to why."""
     import tomllib
 
     from ftsr_bench import checkpoint
