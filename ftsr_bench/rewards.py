@@ -24,12 +24,15 @@ sum_i w_i(p) * term_i * dt (dt = 0.02 s policy step). Kernels are exp(-8.3 err^2
 | no_fly         | 1 if both wheels/feet off the ground (n_nf)       | -2.0    | -       | -0.2    |
 | wheel_force    | exp(-8.3 ((sum f_z - M g) / (M g))^2)             | 4.0     | -       | -       |
 
-A term outside Table II, off unless a `TaskConfig.reward_weights` row weighs it:
+Terms outside Table II, off unless a `TaskConfig.reward_weights` row weighs them:
 
 | term           | definition                                        | why                          |
 |----------------|---------------------------------------------------|------------------------------|
 | height_floor   | exp(-8.3 (min(h, h1) - h1)^2), h1 = stage 0's     | stage 0's pull off the ground |
 |                | target (StageSchedule.heights[0]), m; 1 above h1  | without holding the base at h1 |
+| orientation_at_height | 1 - (1 - |g_xy|) exp(-8.3 (h - h_cmd_p)^2):  | orientation's credit for being |
+|                | |g_xy| at the stage's target height, 1 (no credit) | upright only as far as the base |
+|                | with the base far below it                         | is up: no reward for sitting   |
 
 Reading notes (where Table II is ambiguous, the choice made here):
 - `wheel_force` has a positive weight and the text says it *rewards* wheel force approaching
@@ -100,9 +103,17 @@ TERMS: dict[str, Callable[[RewardInputs], np.ndarray]] = {
     # it. This term keeps stage 0's pull from the ground and saturates above h1, so it never
     # holds the stand down.
     "height_floor": lambda x: _kernel((np.minimum(x.height, x.h_floor) - x.h_floor) ** 2),
+    # Orientation weighed by the base_height kernel. Table II's |g_xy| pays in full for an upright
+    # trunk at any height: stage 1's policies that never rose from the front sit upright on the
+    # ground (tilt 0-5 deg at 0.15 m, hips flexed ~100 deg, legs out in front) for the whole
+    # episode, which scores 2.8 per step of the stand's ~8 over lying. This term gives the same
+    # credit at the target height and none on the ground; below the target it only falls as the
+    # base rises, so no rise costs more than lying.
+    "orientation_at_height": lambda x: 1.0 - (1.0 - np.linalg.norm(x.proj_gravity[:, :2], axis=-1))
+    * _kernel((x.height - x.h_cmd) ** 2),
 }
 # terms outside Table II: off unless a reward_weights row weighs them
-EXTRA_TERMS = ("height_floor",)
+EXTRA_TERMS = ("height_floor", "orientation_at_height")
 
 # Table II weights per stage (r^u, r^s, r^w); None = inactive.
 TABLE_II: dict[str, tuple] = {
@@ -130,7 +141,7 @@ TABLE_II: dict[str, tuple] = {
 # in "style" and the terms of holding the stand once up in "target" (post-task); here the last
 # are Table II's stage-2 velocity terms. Every Table II term is in exactly one group.
 REWARD_GROUPS = {
-    "task": ("base_height", "orientation", "termination", "wheel_force", "height_floor"),
+    "task": ("base_height", "orientation", "termination", "wheel_force", "height_floor", "orientation_at_height"),
     "regularization": ("torques", "dof_acc", "dof_vel", "action_rate", "action_smooth", "dof_energy"),
     "style": ("dof_pos", "leg_bias", "feet_distance", "no_fly"),
     "post_task": ("lin_vel", "ang_vel"),

@@ -66,7 +66,7 @@ Training-only options (`TaskConfig`; the evaluation protocol switches them all o
 | stage_heights    | h1, h2, h3 (m) in place of the robot's: each stage's target and the 2/3  |
 |                  | rule's thresholds (StageSchedule)                                        |
 | reward_weights   | (term, w0, w1, w2) rows in place of Table II's (None = off in a stage),  |
-|                  | or weighing a term outside it (rewards.EXTRA_TERMS: height_floor)         |
+|                  | or weighing a term outside it (rewards.EXTRA_TERMS)                       |
 | reward_poses     | (term, poses) rows: the term counts only in episodes from those poses    |
 """
 from __future__ import annotations

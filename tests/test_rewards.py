@@ -38,6 +38,8 @@ CASES = {
     "no_fly": (dict(feet_contact=np.array([[False, False]])), 1.0),
     "wheel_force": (dict(feet_force_z=np.array([135.7])), np.exp(-8.3 * 0.25)),
     "height_floor": (dict(height=np.array([0.15]), h_floor=np.array([0.4])), np.exp(-8.3 * 0.0625)),
+    "orientation_at_height": (dict(proj_gravity=np.array([[0.6, 0.0, -0.8]]), height=np.array([0.3]),
+                                   h_cmd=np.array([0.6])), 1 - 0.4 * np.exp(-8.3 * 0.09)),
 }
 
 
@@ -46,6 +48,25 @@ def test_height_floor_saturates_above_h1():
     x = make_inputs(height=np.array([0.1, 0.3, 0.4, 0.55, 0.9]), h_floor=np.full(5, 0.4), h_cmd=np.full(5, 0.7))
     np.testing.assert_allclose(TERMS["height_floor"](x), np.exp(-8.3 * np.array([0.09, 0.01, 0, 0, 0])))
     assert "height_floor" not in RewardTable().names     # not in Table II: off by default
+
+
+def test_orientation_at_height_gives_no_credit_for_sitting_upright_on_the_ground():
+    """The trap it removes: an upright trunk at 0.15 m (a sit) scores as lying on the front under
+    this term, where Table II's orientation scores it as the stand; and from lying to the stand the
+    term only falls as the base rises, at any tilt, so no part of a rise costs more than lying."""
+    upright, on_front = np.array([[0, 0, -1.0]]), np.array([[1.0, 0, 0]])
+    sit = make_inputs(proj_gravity=upright, height=np.array([0.15]), h_cmd=np.array([0.7]))
+    lying = make_inputs(proj_gravity=on_front, height=np.array([0.17]), h_cmd=np.array([0.7]))
+    stand = make_inputs(proj_gravity=upright, height=np.array([0.7]), h_cmd=np.array([0.7]))
+    assert TERMS["orientation"](sit)[0] == TERMS["orientation"](stand)[0] == 0.0     # Table II: sit = stand
+    assert TERMS["orientation_at_height"](sit)[0] > 0.9 * TERMS["orientation_at_height"](lying)[0] == 0.9
+    assert TERMS["orientation_at_height"](stand)[0] == 0.0
+    h = np.linspace(0.05, 0.7, 14)
+    for tilt in (0.0, 0.5, 1.0, 1.4):     # rad from upright
+        g = np.tile([np.sin(tilt), 0.0, -np.cos(tilt)], (len(h), 1))
+        v = TERMS["orientation_at_height"](make_inputs(proj_gravity=g, height=h, h_cmd=np.full(len(h), 0.7)))
+        assert np.all(np.diff(v) <= 1e-12) and np.all(v <= 1.0)
+    assert "orientation_at_height" not in RewardTable().names     # not in Table II: off by default
 
 
 def test_every_term_registered_and_weighted():
