@@ -1,0 +1,40 @@
+"""Where a checkpoint's unassisted episodes end, per fallen pose: stood (base above the success
+height), sat (trunk within 25 deg of upright with the base below 0.3 m: upright on the ground, a
+dead end for this robot), lying (trunk tilted more than 60 deg, base below 0.3 m) or between.
+Flat MuJoCo, the evaluation protocol's task, the student policy, no help (or a fixed one):
+python scripts/end_states.py CHECKPOINT [ENVS_PER_POSE] [SECONDS] [ASSIST_SCALE]"""
+import os
+import sys
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+import numpy as np
+
+from ftsr_bench.evaluate import eval_config, policy_actions, policy_from_checkpoint, with_fixed_assist
+from ftsr_bench.rotations import body_z_axis
+from ftsr_bench.config import POSES
+from ftsr_bench.task import POLICY_DT, FallRecoveryTask
+
+SAT_TILT, LYING_TILT, LOW = 25.0, 60.0, 0.3   # deg, deg, m
+
+ckpt = sys.argv[1]
+n = int(sys.argv[2]) if len(sys.argv) > 2 else 16
+seconds = float(sys.argv[3]) if len(sys.argv) > 3 else 6.0
+assist = float(sys.argv[4]) if len(sys.argv) > 4 else None
+ac, cfg, _, _ = policy_from_checkpoint(ckpt)
+print(f"{ckpt}: {n} episodes per pose, {seconds:g} s, help {assist if assist is not None else 'none'}")
+print("pose  | stood | sat | lying | between | mean height (m)")
+for pose in POSES:
+    task_cfg = eval_config(cfg, "mujoco", "flat", n, 5, pose=pose)
+    if assist is not None:
+        task_cfg = with_fixed_assist(task_cfg, assist)
+    task = FallRecoveryTask(task_cfg)
+    obs = task.obs
+    for _ in range(int(round(seconds / POLICY_DT))):   # shorter than the protocol's episode: no reset
+        obs, *_ = task.step(policy_actions(ac, obs))
+    h = task.height.copy()
+    tilt = np.degrees(np.arccos(np.clip(body_z_axis(task.state.base_quat)[:, 2], -1, 1)))
+    stood = h > cfg.curriculum.success_height
+    sat = ~stood & (h < LOW) & (tilt < SAT_TILT)
+    lying = ~stood & (h < LOW) & (tilt > LYING_TILT)
+    print(f"{pose:5} | {stood.sum():5d} | {sat.sum():3d} | {lying.sum():5d} | {(~(stood | sat | lying)).sum():7d} | {h.mean():.2f}")
+    task.backend.close()
