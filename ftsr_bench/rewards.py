@@ -103,15 +103,14 @@ TERMS: dict[str, Callable[[RewardInputs], np.ndarray]] = {
     # it. This term keeps stage 0's pull from the ground and saturates above h1, so it never
     # holds the stand down.
     "height_floor": lambda x: _kernel((np.minimum(x.height, x.h_floor) - x.h_floor) ** 2),
-    # Orientation weighed by the base_height kernel. Table II's |g_xy| pays in full for an upright
-    # trunk at any height: stage 1's policies that never rose from the front sit upright on the
-    # ground (tilt 0-5 deg at 0.15 m, hips flexed ~100 deg, legs out in front) for the whole
-    # episode, which scores 2.8 per step of the stand's ~8 over lying. This term gives the same
-    # credit at the target height and none on the ground; below the target it only falls as the
-    # base rises, so no rise costs more than lying.
-    "orientation_at_height": lambda x: 1.0 - (1.0 - np.linalg.norm(x.proj_gravity[:, :2], axis=-1))
-    * _kernel((x.height - x.h_cmd) ** 2),
 }
+# Orientation weighed by the base_height kernel. Table II's |g_xy| pays in full for an upright
+# trunk at any height: stage 1's policies that never rose from the front sit upright on the
+# ground (tilt 0-5 deg at 0.15 m, hips flexed ~100 deg, legs out in front) for the whole
+# episode, a gain of 2.7 per step over lying, a third of the stand's 8.2. This term gives the same
+# credit at the target height and none on the ground; below the target it only falls as the
+# base rises, so no rise costs more than lying.
+TERMS["orientation_at_height"] = lambda x: 1.0 - (1.0 - TERMS["orientation"](x)) * TERMS["base_height"](x)
 # terms outside Table II: off unless a reward_weights row weighs them
 EXTRA_TERMS = ("height_floor", "orientation_at_height")
 
