@@ -9,7 +9,7 @@ import backends
 import robots
 
 from .force import upright_rotation_vector
-from .rotations import body_z_axis, quat_from_euler
+from .rotations import quat_from_euler, tilt_of
 
 G = 9.81
 # attitude hold for the rolling and standing checks: stiffer than the inverted-pendulum
@@ -93,7 +93,7 @@ def check_settle(spec, bes):
         for _ in range(100):   # 2 s
             be.step(q, w)
         st = be.state()
-        tilt = float(np.arccos(np.clip(body_z_axis(st.base_quat)[0, 2], -1, 1)))
+        tilt = float(tilt_of(st.base_quat)[0])
         res[name] = {"height": float(st.base_pos[0, 2]), "tilt": tilt, "trunk_contact": bool(st.trunk_contact[0])}
     hgap = abs(res["mujoco"]["height"] - res["pybullet"]["height"])
     tgap = abs(res["mujoco"]["tilt"] - res["pybullet"]["tilt"])

@@ -47,6 +47,11 @@ def body_z_axis(q):
     return np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], -1)
 
 
+def tilt_of(q):
+    """Angle (N,) between the body z axis and world z, rad: 0 upright, pi/2 lying on a side."""
+    return np.arccos(np.clip(body_z_axis(q)[:, 2], -1, 1))
+
+
 def body_y_axis(q):
     w, x, y, z = q.T
     return np.stack([2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)], -1)

@@ -10,7 +10,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import numpy as np
 
 from ftsr_bench.evaluate import eval_config, policy_actions, policy_from_checkpoint, with_fixed_assist
-from ftsr_bench.rotations import body_z_axis
+from ftsr_bench.rotations import tilt_of
 from ftsr_bench.config import POSES
 from ftsr_bench.task import POLICY_DT, FallRecoveryTask
 
@@ -32,7 +32,7 @@ for pose in POSES:
     for _ in range(int(round(seconds / POLICY_DT))):   # shorter than the protocol's episode: no reset
         obs, *_ = task.step(policy_actions(ac, obs))
     h = task.height.copy()
-    tilt = np.degrees(np.arccos(np.clip(body_z_axis(task.state.base_quat)[:, 2], -1, 1)))
+    tilt = np.degrees(tilt_of(task.state.base_quat))
     stood = h > cfg.curriculum.success_height
     sat = ~stood & (h < LOW) & (tilt < SAT_TILT)
     lying = ~stood & (h < LOW) & (tilt > LYING_TILT)
