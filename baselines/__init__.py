@@ -5,7 +5,7 @@ configure or subclass what `ftsr_bench` defines.
 
 `ftsr` is the default recipe (`FTSR_RECIPE`): the paper's method with the adaptive help
 schedule and curricula that made it rise on this CPU budget, from the walking warm start, on
-flat ground to iteration 2,100 and then on slopes and steps (docs/method.md). Its ablations are
+flat ground to iteration 2,500 and then on slopes and steps (docs/method.md). Its ablations are
 that recipe with one change, as the paper's are of its method; `ftsr_paper` is the paper's own
 configuration (the time schedule, t_tag at 3/8 of the iterations), kept to stay comparable.
 
@@ -60,9 +60,17 @@ FTSR_RECIPE = {
     "task.assist_split_below": 0.2, "task.rise_starts": 0.3,
     "ppo.entropy_coef": 0.002, "ppo.desired_kl": 0.02, "ppo.desired_kl_unassisted": 0.005,
     "ppo.compile_update": True,
+    # the help level in the critics' input only: a teacher that sees it learns to rise on it
+    # and fails once it is gone (docs/notebook/default_recipe.md, "The teacher acts on the help")
+    "task.assist_observed": "critic",
+    # stage 1's orientation credit only as far as the base is up: Table II's plain term pays an
+    # upright trunk sitting on the ground, where three of four front-losing policies ended ("The sit")
+    "task.reward_weights": (("orientation", -2.6, None, -10.0), ("orientation_at_height", None, -2.8, None)),
     # once the help is off on flat ground: the paper's slopes and steps, from the weights reached
-    # (a fresh optimizer at a small learning rate; the rise bank holds flat-ground states only)
-    "run.stages": ({"from_iteration": 2100, "settings": {
+    # (a fresh optimizer at a small learning rate; the rise bank holds flat-ground states only).
+    # The flat stage is the issue's 2,500-iteration budget: the last poses' help came off at
+    # 1,041-2,254 over seeds 21-23 ("A flat stage to 2,500")
+    "run.stages": ({"from_iteration": 2500, "settings": {
         "task.terrain": "slope+steps", "task.rise_starts": 0.0, "task.force.adapt_start": 0.0,
         "task.assist_split_below": None, "ppo.learning_rate": 1e-5, "ppo.desired_kl_unassisted": None,
         "run.eval_terrain": "slope+steps"}},),

@@ -74,20 +74,25 @@ def test_bad_stages_are_one_line_errors():
             resolve(sets=[sets], method="ftsr")
 
 
-def test_the_default_recipe_is_the_hour_recipe_then_the_terrain_stage():
-    """`--method ftsr` alone trains what configs/ftsr_hour_flat.toml trains, to its iteration
-    2,100, then slopes and steps; the paper's configuration stays as `ftsr_paper`."""
+def test_the_default_recipe_is_the_hour_recipe_with_two_changes_then_the_terrain_stage():
+    """`--method ftsr` alone trains what configs/ftsr_hour_flat.toml trains with the help in the
+    critics' input only and stage 1's orientation credit by height, on flat ground to iteration
+    2,500, then slopes and steps; the paper's configuration stays as `ftsr_paper`."""
+    import dataclasses
     from pathlib import Path
 
     from ftsr_bench.recipe import resolve
     root = Path(__file__).resolve().parents[1]
     hour, default = resolve(root / "configs" / "ftsr_hour_flat.toml"), resolve(method="ftsr", seed=12)
+    assert hour.task.assist_observed == "teacher" and hour.task.reward_weights == ()
+    changed = dataclasses.replace(hour.task, assist_observed="critic", reward_weights=(
+        ("orientation", -2.6, None, -10.0), ("orientation_at_height", None, -2.8, None)))
     force = lambda t: {**t.__dict__, "force": {**t.force.__dict__, "t_tag": 0}}   # noqa: E731 - t_tag: the time schedule's
-    assert force(hour.task) == force(default.task) and hour.ppo == default.ppo
+    assert force(changed) == force(default.task) and hour.ppo == default.ppo
     assert (default.run.iterations, default.run.init_from, default.run.reset_std) == \
         (4000, "checkpoints/walk_pretrain_wheeled_biped.pt", 0.3)
     stage, = default.run.stages
-    assert stage.from_iteration == hour.run.iterations == 2100
+    assert stage.from_iteration == 2500 and hour.run.iterations == 2100
     assert stage.settings["task.terrain"] == "slope+steps" and stage.settings["task.force.adapt_start"] == 0.0
     paper = resolve(method="ftsr_paper")
     assert paper.task.force.schedule == "time" and paper.run.init_from is None and paper.run.stages == ()
