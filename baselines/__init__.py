@@ -61,7 +61,7 @@ FTSR_RECIPE = {
     "ppo.entropy_coef": 0.002, "ppo.desired_kl": 0.02, "ppo.desired_kl_unassisted": 0.005,
     "ppo.compile_update": True,
     # the help level in the critics' input only: a teacher that sees it learns to rise on it
-    # and fails once it is gone (docs/notebook/default_recipe.md, "The teacher acts on the help")
+    # and fails once it is gone (docs/notebook/default_recipe.md, "The teacher acts on the help it observes")
     "task.assist_observed": "critic",
     # stage 1's orientation credit only as far as the base is up: Table II's plain term pays an
     # upright trunk sitting on the ground, where three of four front-losing policies ended ("The sit")
@@ -69,7 +69,7 @@ FTSR_RECIPE = {
     # once the help is off on flat ground: the paper's slopes and steps, from the weights reached
     # (a fresh optimizer at a small learning rate; the rise bank holds flat-ground states only).
     # The flat stage is the issue's 2,500-iteration budget: the last poses' help came off at
-    # 1,041-2,254 over seeds 21-23 ("A flat stage to 2,500")
+    # 1,041-2,254 over seeds 21-23 ("Seed 23's back and left, and a flat stage to 2,500")
     "run.stages": ({"from_iteration": 2500, "settings": {
         "task.terrain": "slope+steps", "task.rise_starts": 0.0, "task.force.adapt_start": 0.0,
         "task.assist_split_below": None, "ppo.learning_rate": 1e-5, "ppo.desired_kl_unassisted": None,
