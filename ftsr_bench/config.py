@@ -144,6 +144,11 @@ class TaskConfig:
     # front kept s 0.2-0.28, rose at ~1,300, and the run met the 60-minute bar (docs/results.md, "The
     # 60-minute bar"). None = never split (per pose from the start is assist_per_pose)
     assist_split_below: float | None = training_only(None)
+    # training: also split (as assist_split_below) once one pose's smoothed success in its
+    # unassisted (dropout) episodes reaches this. Why: the one s is moved by the pooled success,
+    # so a pose that rises unaided carries it down and the hardest pose loses its help before its
+    # own rise exists (docs/notebook/default_recipe.md, "Seeds 24 and 25"). None = only by s
+    assist_split_on_rise: float | None = training_only(None)
     # training: motor headroom as part of the help. Each assisted episode's motors get their
     # no-load speeds times 1 + assist_motor_speed * s_ep (s_ep: the episode's time factor, with
     # the spread), so the torque-speed droop (robots.spec velocity_limit) comes back as s falls;
@@ -249,6 +254,12 @@ class TaskConfig:
             bad("assist_split_below", self.assist_split_below,
                 "None, or 0..1 with force.schedule 'adaptive', force.adapt_statistic 'episode_success' "
                 "and assist_per_pose False (per pose from the start)")
+        if self.assist_split_on_rise is not None and (
+                self.assist_per_pose or not per_pose_band or self.assist_dropout <= 0
+                or not 0.0 < self.assist_split_on_rise <= 1.0):
+            bad("assist_split_on_rise", self.assist_split_on_rise,
+                "None, or (0, 1] with force.schedule 'adaptive', force.adapt_statistic 'episode_success', "
+                "assist_dropout > 0 (its unassisted episodes) and assist_per_pose False")
         if not 0.0 <= self.assist_motor_speed <= 100.0:
             bad("assist_motor_speed", self.assist_motor_speed, "0..100")
         if not 0.0 <= self.rise_starts <= 1.0:

@@ -10,7 +10,7 @@ evaluation protocol runs without them. Their interface, as far as each needs it:
 | class          | settings                                              | what it does                                  |
 |----------------|-------------------------------------------------------|-----------------------------------------------|
 | HelpSchedule   | force.schedule, force.adapt_*, assist_per_pose,       | the help level s of Eq. 4: the paper's time    |
-|                | assist_split_below                                    | factor, or the adaptive band, one or per pose  |
+|                | assist_split_below, assist_split_on_rise              | factor, or the adaptive band, one or per pose  |
 | PoseCurriculum | pose, pose_curriculum                                 | which fallen pose an episode starts from       |
 | RiseStarts     | rise_starts, rise_start_capacity, rise_start_draw,    | resets part-way up the training's own rises    |
 |                | rise_start_mirror                                     | (rise_starts.py)                               |
@@ -33,14 +33,19 @@ RISE_BANK_MIN = 64       # recorded states before a reset may start from one
 class HelpSchedule:
     """The time factor s of Eq. 4. "time": s = clip(1 - it / t_tag) (the paper). "adaptive": one
     `AdaptiveScale` moved by the band on the rollout's statistic (force.adapt_statistic), or one
-    per pose (assist_per_pose), or one until it first falls to assist_split_below and then one per
-    pose, each a copy of it."""
+    per pose (assist_per_pose), or one until it first falls to assist_split_below (or a pose's
+    smoothed unassisted success reaches assist_split_on_rise) and then one per pose, each a copy of it."""
+
+    RISE_SMOOTHING = 0.05    # per rollout with episodes of the pose, as PoseCurriculum's
 
     def __init__(self, cfg):
         self.cfg = cfg
         self.adaptive = AdaptiveScale(cfg.force) if cfg.force.schedule == "adaptive" else None
         # assist_per_pose: one AdaptiveScale per pose (POSES order); `adaptive` then stays unused
         self.pose_adaptive = [AdaptiveScale(cfg.force) for _ in POSES] if cfg.assist_per_pose else None
+        self.splits = cfg.assist_split_below is not None or cfg.assist_split_on_rise is not None
+        # each pose's smoothed success in its unassisted (dropout) episodes: assist_split_on_rise's trigger
+        self.unassisted_ema = np.zeros(len(POSES))
 
     def scale(self, iteration) -> float:
         """s in force (0 when the assist is not force guidance; the per-pose mean when split)."""
@@ -66,11 +71,15 @@ class HelpSchedule:
             s = np.maximum(0.0, s - self.cfg.assist_spread * assist_offset)
         return np.where(assist_on, s, 0.0)
 
-    def end_rollout(self, stats, ep_stats_pose, frac_helped_count, first_episodes_running):
+    def end_rollout(self, stats, ep_stats_pose, frac_helped_count, first_episodes_running, off_pose):
         """Move s by the band on this rollout (the first episodes, all started lying at once and
-        cut short by stagger_start, say nothing of the policy: s is held until they are over)."""
+        cut short by stagger_start, say nothing of the policy: s is held until they are over).
+        ep_stats_pose, off_pose: per pose, (episodes ended, of those successful), assisted and unassisted."""
         if first_episodes_running:
             return
+        seen = off_pose[:, 0] > 0
+        self.unassisted_ema[seen] += self.RISE_SMOOTHING * (
+            off_pose[seen, 1] / off_pose[seen, 0] - self.unassisted_ema[seen])
         if self.pose_adaptive is not None:
             # each pose's s by the band on its own assisted episodes, smoothed in proportion to
             # their share, so each average spans as many episodes as the one schedule's: on a
@@ -92,8 +101,9 @@ class HelpSchedule:
                 self.adaptive.update(stats["assisted_frac_above_h2"])
         elif ep[0] > 0:     # fraction of assisted episodes that succeeded
             self.adaptive.update(ep[1] / ep[0])
-        split = self.cfg.assist_split_below
-        if split is not None and self.adaptive.scale <= split + 1e-9:
+        below, on_rise = self.cfg.assist_split_below, self.cfg.assist_split_on_rise
+        if ((below is not None and self.adaptive.scale <= below + 1e-9)
+                or (on_rise is not None and self.unassisted_ema.max() >= on_rise)):
             self.split()
 
     def split(self):
@@ -109,7 +119,7 @@ class HelpSchedule:
     def columns(self, iteration) -> dict:
         """s per pose for progress.csv, where there is one per pose (with the split, from the
         start: the CSV's columns then do not change mid-run)."""
-        if self.pose_adaptive is None and self.cfg.assist_split_below is None:
+        if self.pose_adaptive is None and not self.splits:
             return {}
         return {f"force_scale/{p}": float(v) for p, v in zip(POSES, self.pose_scales(iteration))}
 
@@ -119,12 +129,16 @@ class HelpSchedule:
             d["adaptive"] = self.adaptive.state_dict()
         if self.pose_adaptive is not None:
             d["pose_adaptive"] = [a.state_dict() for a in self.pose_adaptive]
+        if self.cfg.assist_split_on_rise is not None:
+            d["unassisted_ema"] = [float(v) for v in self.unassisted_ema]
         return d
 
     def load_state_dict(self, d):
         if self.adaptive is not None and "adaptive" in d:
             self.adaptive.load_state_dict(d["adaptive"])
-        if self.cfg.assist_split_below is not None:   # split already, or not yet
+        if "unassisted_ema" in d:
+            self.unassisted_ema[:] = d["unassisted_ema"]
+        if self.splits:   # split already, or not yet
             self.pose_adaptive = [AdaptiveScale(self.cfg.force) for _ in POSES] if "pose_adaptive" in d else None
         if self.pose_adaptive is not None and "pose_adaptive" in d:
             for a, sd in zip(self.pose_adaptive, d["pose_adaptive"]):
@@ -288,8 +302,9 @@ class EpisodeStatistics:
             out["assisted_episode_success"] = float(ep[1] / ep[0])
         if self.off[0] > 0:   # the training policy's unassisted success (assist dropout)
             out["unassisted_episode_success"] = float(self.off[1] / self.off[0])
-        for p, (n, k) in zip(POSES, self.off_pose):   # NaN where none of the pose ended (the CSV keeps the column)
+        for p, (n, k), (na, ka) in zip(POSES, self.off_pose, self.pose):   # NaN where none of the pose ended (the CSV keeps the column)
             out[f"unassisted_success/{p}"] = float(k / n) if n > 0 else float("nan")
+            out[f"assisted_success/{p}"] = float(ka / na) if na > 0 else float("nan")
         return out
 
     def clear(self):

@@ -50,6 +50,7 @@ Training-only options (`TaskConfig`; the evaluation protocol switches them all o
 | assist_spread    | each assisted episode's time factor max(0, s - spread v), v ~ U(0, 1)    |
 | assist_per_pose  | one adaptive s per fallen pose, each by the band on its own episodes     |
 | assist_split_below | one s until it first falls to this, then one per pose (each from it)   |
+| assist_split_on_rise | also split once a pose's smoothed unassisted success reaches this    |
 | assist_motor_speed | K: each assisted episode's motor no-load speeds x (1 + K s_ep)         |
 | pose_curriculum  | poses sampled with weight 1 - smoothed success + 0.2                     |
 | rise_starts      | fraction of resets from a state recorded part-way up an earlier rise,     |
@@ -575,7 +576,8 @@ class FallRecoveryTask:
         stats = self.episodes.summary()
         if self._stats[3] > 0:   # a rollout entirely inside the unactuated window says nothing
             self.schedule.update(stats["frac_above_h1"], stats["frac_above_h2"], stats["mean_force"])
-            self.help.end_rollout(stats, self._ep_stats_pose, self._stats_helped[1], self.in_first_episode.any())
+            self.help.end_rollout(stats, self._ep_stats_pose, self._stats_helped[1], self.in_first_episode.any(),
+                                  self._ep_stats_off_pose)
         stats.update(self.episodes.episode_summary())
         stats.update(self.rises.end_rollout())
         stats.update(self.help.columns(self.iteration))

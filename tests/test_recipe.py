@@ -154,7 +154,7 @@ def test_the_evaluation_protocol_is_the_schema_s_training_only_fields_at_their_d
                          assist_motor_speed=2.0, history=3, action_clip=3.0, initial_stage=1,
                          force=dataclasses.replace(TaskConfig().force, schedule="adaptive",
                                                    adapt_statistic="episode_success"),
-                         assist_split_below=0.2, stood_reward_stage=2)
+                         assist_split_below=0.2, assist_split_on_rise=0.25, stood_reward_stage=2)
     ev = eval_config(trained, "mujoco", "flat", 8, 0)
     marked = training_only_fields()
     assert {"assist_dropout", "rise_starts", "stage_heights", "pose_curriculum", "stagger_start"} <= set(marked)

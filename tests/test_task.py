@@ -393,6 +393,57 @@ def test_assist_split_below_keeps_one_scale_until_it_falls_there_then_one_per_po
             TaskConfig(**{"assist_split_below": 0.2, "force": force, **bad})
 
 
+def test_assist_split_on_rise_splits_once_a_pose_rises_unaided():
+    """assist_split_on_rise: the one s until one pose's smoothed success in its unassisted
+    (dropout) episodes reaches the level (the average moves 0.05 of the way per rollout with such
+    episodes), then the split of assist_split_below; the average survives a save and load."""
+    force = ForceGuidanceConfig(schedule="adaptive", adapt_statistic="episode_success", adapt_start=0.5,
+                                adapt_giveback=0.1)
+    cfg = TaskConfig(num_envs=8, randomize=False, episode_s=2.0, assist_dropout=0.3,
+                     assist_split_on_rise=0.25, force=force)
+    t = FallRecoveryTask(cfg)
+    t.in_first_episode[:] = False
+    def rollout(task, right_unassisted):   # assisted: 4 of 8 front and back succeed (in the band)
+        task._ep_stats_pose[:] = 0
+        task._ep_stats_off_pose[:] = 0
+        task._ep_stats_pose[0], task._ep_stats_pose[1], task._stats[3] = (4, 2), (4, 2), 1.0
+        task._ep_stats_off_pose[3] = right_unassisted
+        return task.end_rollout()
+    # the right rises unaided in every episode: 1 - 0.95^k reaches 0.25 at the 6th rollout
+    for k in range(5):
+        stats = rollout(t, (2, 2))
+        assert t.help.pose_adaptive is None, k
+    assert t.help.unassisted_ema[3] == pytest.approx(1 - 0.95 ** 5) and t.help.unassisted_ema[:3].sum() == 0
+    assert stats["assisted_success/front"] == 0.5 and np.isnan(stats["assisted_success/left"])
+    assert stats["unassisted_success/right"] == 1.0
+    # saved before the split, loaded: the same average, the same split one rollout later
+    buf = io.BytesIO()
+    torch.save(t.state_dict(), buf)
+    buf.seek(0)
+    v = FallRecoveryTask(cfg)
+    v.load_state_dict(torch.load(buf, weights_only=True))
+    v.in_first_episode[:] = False
+    assert np.array_equal(v.help.unassisted_ema, t.help.unassisted_ema)
+    for task in (t, v):
+        rollout(task, (2, 2))
+        assert task.help.pose_adaptive is not None and np.allclose(task.pose_scales, 0.5)
+    # an unassisted episode that fails pulls the average down; no episode of a pose leaves it
+    w = FallRecoveryTask(cfg)
+    w.in_first_episode[:] = False
+    for _ in range(40):
+        rollout(w, (2, 1))
+    assert w.help.pose_adaptive is not None   # 0.5 smoothed passes 0.25 too
+    x = FallRecoveryTask(cfg)
+    x.in_first_episode[:] = False
+    for _ in range(40):
+        rollout(x, (2, 0))
+    assert x.help.pose_adaptive is None and x.help.unassisted_ema.max() == 0.0
+    for bad in (dict(assist_per_pose=True), dict(force=ForceGuidanceConfig()), dict(assist_dropout=0.0),
+                dict(assist_split_on_rise=0.0), dict(assist_split_on_rise=1.5)):
+        with pytest.raises(ValueError, match="assist_split_on_rise"):
+            TaskConfig(**{"assist_split_on_rise": 0.25, "assist_dropout": 0.3, "force": force, **bad})
+
+
 def test_assist_dropout_switches_whole_episodes_off():
     cfg = TaskConfig(num_envs=64, randomize=False, pose="back", unactuated_s=0.0, assist_dropout=0.5)
     t = FallRecoveryTask(cfg)
