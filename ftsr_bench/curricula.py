@@ -28,6 +28,7 @@ from .rise_starts import RiseStateBank, pack, state_dim, state_mirror, unpack
 
 RISE_RECORD_EVERY = 5    # policy steps between recorded rise states (0.1 s)
 RISE_BANK_MIN = 64       # recorded states before a reset may start from one
+POSE_SMOOTHING = 0.05    # per-pose success averages: the share of the way moved per update
 
 
 class HelpSchedule:
@@ -35,8 +36,6 @@ class HelpSchedule:
     `AdaptiveScale` moved by the band on the rollout's statistic (force.adapt_statistic), or one
     per pose (assist_per_pose), or one until it first falls to assist_split_below (or a pose's
     smoothed unassisted success reaches assist_split_on_rise) and then one per pose, each a copy of it."""
-
-    RISE_SMOOTHING = 0.05    # per rollout with episodes of the pose, as PoseCurriculum's
 
     def __init__(self, cfg):
         self.cfg = cfg
@@ -77,9 +76,10 @@ class HelpSchedule:
         ep_stats_pose, off_pose: per pose, (episodes ended, of those successful), assisted and unassisted."""
         if first_episodes_running:
             return
-        seen = off_pose[:, 0] > 0
-        self.unassisted_ema[seen] += self.RISE_SMOOTHING * (
-            off_pose[seen, 1] / off_pose[seen, 0] - self.unassisted_ema[seen])
+        if self.cfg.assist_split_on_rise is not None and self.pose_adaptive is None:   # the trigger, until it fires
+            seen = off_pose[:, 0] > 0
+            self.unassisted_ema[seen] += POSE_SMOOTHING * (
+                off_pose[seen, 1] / off_pose[seen, 0] - self.unassisted_ema[seen])
         if self.pose_adaptive is not None:
             # each pose's s by the band on its own assisted episodes, smoothed in proportion to
             # their share, so each average spans as many episodes as the one schedule's: on a
@@ -180,7 +180,7 @@ class PoseCurriculum:
         for i in range(len(POSES)):
             m = poses == i
             if np.any(m):
-                self.success[i] += 0.05 * (float(ok[m].mean()) - self.success[i])
+                self.success[i] += POSE_SMOOTHING * (float(ok[m].mean()) - self.success[i])
 
 
 class RiseStarts:
@@ -302,7 +302,8 @@ class EpisodeStatistics:
             out["assisted_episode_success"] = float(ep[1] / ep[0])
         if self.off[0] > 0:   # the training policy's unassisted success (assist dropout)
             out["unassisted_episode_success"] = float(self.off[1] / self.off[0])
-        for p, (n, k), (na, ka) in zip(POSES, self.off_pose, self.pose):   # NaN where none of the pose ended (the CSV keeps the column)
+        # NaN where none of the pose ended (the CSV keeps the column)
+        for p, (n, k), (na, ka) in zip(POSES, self.off_pose, self.pose):
             out[f"unassisted_success/{p}"] = float(k / n) if n > 0 else float("nan")
             out[f"assisted_success/{p}"] = float(ka / na) if na > 0 else float("nan")
         return out

@@ -20,8 +20,8 @@ POSES = ("front", "back", "left", "right")
 # smoothed success, the assisted episodes' success (blank in runs from before it was logged) and
 # the unassisted (dropout) success
 COLUMNS = ("force/scale", *(f"force_scale/{p}" for p in POSES), *(f"pose_success/{p}" for p in POSES),
-           *(f"assisted_success/{p}" for p in POSES), "unassisted_episode_success", *(f"unassisted_success/{p}" for p in POSES), "stage",
-           "time/train_total_s")
+           *(f"assisted_success/{p}" for p in POSES), "unassisted_episode_success",
+           *(f"unassisted_success/{p}" for p in POSES), "stage", "time/train_total_s")
 
 
 def _read(path: Path) -> list[dict]:
