@@ -154,7 +154,8 @@ def test_the_evaluation_protocol_is_the_schema_s_training_only_fields_at_their_d
                          assist_motor_speed=2.0, history=3, action_clip=3.0, initial_stage=1,
                          force=dataclasses.replace(TaskConfig().force, schedule="adaptive",
                                                    adapt_statistic="episode_success"),
-                         assist_split_below=0.2, assist_split_on_rise=0.25, stood_reward_stage=2)
+                         assist_split_below=0.2, assist_split_on_rise=0.25, stood_reward_stage=2,
+                         assist_off_at=(0.1, 0.35))
     ev = eval_config(trained, "mujoco", "flat", 8, 0)
     marked = training_only_fields()
     assert {"assist_dropout", "rise_starts", "stage_heights", "pose_curriculum", "stagger_start"} <= set(marked)
@@ -164,7 +165,8 @@ def test_the_evaluation_protocol_is_the_schema_s_training_only_fields_at_their_d
         elif f.name not in protocol_set:
             assert getattr(ev, f.name) == getattr(trained, f.name), f.name
     for name in marked:   # the test above exercised each mark: the trained value was not the default
-        if name not in ("dr", "rise_start_draw", "assist_per_pose"):
+        # (the per-pose settings exclude the split settings set here)
+        if name not in ("dr", "rise_start_draw", "assist_per_pose", "assist_pose_pressure"):
             assert getattr(trained, name) != marked[name], name
 
 

@@ -7,6 +7,7 @@ import torch
 
 import ftsr_bench
 from ftsr_bench.config import POSES, TaskConfig
+from ftsr_bench.curricula import EpisodeStatistics
 from ftsr_bench.evaluate import eval_config
 from ftsr_bench.force import ForceGuidanceConfig
 from ftsr_bench.task import FallRecoveryTask
@@ -442,6 +443,107 @@ def test_assist_split_on_rise_splits_once_a_pose_rises_unaided():
                 dict(assist_split_on_rise=0.0), dict(assist_split_on_rise=1.5)):
         with pytest.raises(ValueError, match="assist_split_on_rise"):
             TaskConfig(**{"assist_split_on_rise": 0.25, "assist_dropout": 0.3, "force": force, **bad})
+
+
+def test_assist_pose_pressure_lowers_every_pose_that_keeps_up_while_the_pooled_success_is_high():
+    """assist_pose_pressure: with one s per pose, each pose whose own average is not below the
+    band is lowered while the pooled average of all assisted episodes is above it; a pose below
+    the band gets its help back; without the pressure a pose inside the band is held."""
+    force = ForceGuidanceConfig(schedule="adaptive", adapt_statistic="episode_success", adapt_start=0.5,
+                                adapt_giveback=0.1)
+    base = TaskConfig(num_envs=8, randomize=False, episode_s=2.0, assist_per_pose=True, force=force)
+    runs = {}
+    for pressure in (False, True):
+        t = FallRecoveryTask(dataclasses.replace(base, assist_pose_pressure=pressure))
+        t.in_first_episode[:] = False
+        for _ in range(10):   # front 1 of 4 (below the band), back 2 of 5 (inside), left and right 4 of 4
+            t._ep_stats_pose[:] = ((4, 1), (5, 2), (4, 4), (4, 4))
+            t._stats[3] = 1.0
+            stats = t.end_rollout()
+        runs[pressure] = (t, stats)
+    t, stats = runs[True]
+    assert t.help.pooled_ema == pytest.approx(11 / 17)   # above the band's 0.5
+    # front: given back up to its cap (0.5 + 0.1); back: pressed though inside the band; sides: lowered
+    assert np.allclose(t.pose_scales, (0.55, 0.45, 0.45, 0.45))
+    assert stats["force_scale/back"] == pytest.approx(0.45)
+    u, _ = runs[False]
+    assert u.help.pooled_ema is None and np.allclose(u.pose_scales, (0.55, 0.5, 0.45, 0.45))
+    # a pooled average inside the band presses no one
+    w = FallRecoveryTask(dataclasses.replace(base, assist_pose_pressure=True))
+    w.in_first_episode[:] = False
+    for _ in range(10):
+        w._ep_stats_pose[:] = ((4, 1), (5, 2), (4, 2), (4, 2))
+        w._stats[3] = 1.0
+        w.end_rollout()
+    assert w.help.pooled_ema < 0.5 and np.allclose(w.pose_scales, (0.55, 0.5, 0.5, 0.5))
+    # the pooled average is saved and loaded
+    buf = io.BytesIO()
+    torch.save(t.state_dict(), buf)
+    buf.seek(0)
+    v = FallRecoveryTask(t.cfg)
+    v.load_state_dict(torch.load(buf, weights_only=True))
+    assert v.help.pooled_ema == t.help.pooled_ema and np.array_equal(v.pose_scales, t.pose_scales)
+    with pytest.raises(ValueError, match="assist_pose_pressure"):
+        TaskConfig(assist_pose_pressure=True, force=force)   # one s for all poses: nothing to press
+
+
+def test_assist_off_at_takes_a_pose_help_off_for_good_once_its_low_help_episodes_succeed():
+    """assist_off_at (h, level): each pose's smoothed success (0.05 per rollout) in its assisted
+    episodes whose help ended in (0, h]; once it reaches the level the pose's s is 0 and the band
+    never gives it back. The task counts those episodes by each one's own help at its end."""
+    force = ForceGuidanceConfig(schedule="adaptive", adapt_statistic="episode_success", adapt_start=0.3,
+                                adapt_giveback=0.1)
+    cfg = TaskConfig(num_envs=8, randomize=False, episode_s=2.0, assist_per_pose=True, assist_spread=0.3,
+                     assist_off_at=(0.1, 0.35), force=force)
+    t = FallRecoveryTask(cfg)
+    t.in_first_episode[:] = False
+
+    def rollout(task, left_low):   # every pose inside the band; the left's low-help episodes as given
+        task._ep_stats_pose[:] = (4, 2)
+        task._ep_stats_low_pose[:] = 0
+        task._ep_stats_low_pose[2] = left_low
+        task._stats[3] = 1.0
+        return task.end_rollout()
+    # 1 - 0.95^k reaches 0.35 at the 9th rollout
+    for k in range(8):
+        stats = rollout(t, (2, 2))
+        assert not t.help.pose_off.any(), k
+    assert stats["low_help_success/left"] == pytest.approx(1 - 0.95 ** 8) and stats["low_help_success/front"] == 0.0
+    buf = io.BytesIO()
+    torch.save(t.state_dict(), buf)
+    buf.seek(0)
+    v = FallRecoveryTask(cfg)
+    v.load_state_dict(torch.load(buf, weights_only=True))
+    v.in_first_episode[:] = False
+    for task in (t, v):
+        rollout(task, (2, 2))
+        assert list(task.help.pose_off) == [False, False, True, False]
+        assert np.allclose(task.pose_scales, (0.3, 0.3, 0.0, 0.3))
+    # the left's episodes now all fail: its help stays off (the others' is given back)
+    for _ in range(30):
+        t._ep_stats_pose[:] = (4, 0)
+        t._stats[3] = 1.0
+        t.end_rollout()
+    assert np.allclose(t.pose_scales, (0.4, 0.4, 0.0, 0.4))
+    # counted by each episode's own help at its end: in (0, 0.1] and assisted only
+    e = EpisodeStatistics(low_help=0.1)
+    e.episode_end(np.array([2, 2, 2, 2, 0]), np.array([True, True, True, False, True]), np.zeros(5, bool),
+                  np.array([True, False, True, True, True]), np.array([0.05, 0.1, 0.0, 0.0, 0.2]))
+    assert e.low_pose[2].tolist() == [2.0, 1.0] and e.low_pose[[0, 1, 3]].sum() == 0
+    # a real episode: motionless front robots, help 0.3 - 0.3 v, those ending at most 0.1 counted
+    u = FallRecoveryTask(dataclasses.replace(cfg, pose="front", num_envs=32))
+    ends = []
+    for _ in range(101):
+        _, _, _, _, info = u.step(np.zeros((32, 8)))
+        if "final_ids" in info:
+            ends.append(info["final_assist_scale"])
+    ends = np.concatenate(ends)
+    assert u._ep_stats_low_pose[0, 0] == np.sum((ends > 0) & (ends <= 0.1)) > 0
+    for bad in (dict(assist_per_pose=False), dict(assist_spread=0.0), dict(assist_off_at=(0.0, 0.3)),
+                dict(assist_off_at=(0.1, 1.5)), dict(assist_off_at=(0.1,))):
+        with pytest.raises(ValueError, match="assist_off_at"):
+            TaskConfig(**{**dict(assist_per_pose=True, assist_spread=0.3, assist_off_at=(0.1, 0.35), force=force),
+                          **bad})
 
 
 def test_assist_dropout_switches_whole_episodes_off():
