@@ -13,6 +13,17 @@ from ftsr_bench.force import ForceGuidanceConfig
 from ftsr_bench.task import FallRecoveryTask
 
 
+def reloaded(task, cfg):
+    """A new task of `cfg` with `task`'s state_dict, through torch.save and a weights-only load (as
+    a checkpoint: numpy scalars in the state would make that load refuse it)."""
+    buf = io.BytesIO()
+    torch.save(task.state_dict(), buf)
+    buf.seek(0)
+    v = FallRecoveryTask(cfg)
+    v.load_state_dict(torch.load(buf, weights_only=True))
+    return v
+
+
 def test_vector_env_spaces_and_determinism():
     def rollout(seed):
         env = ftsr_bench.make_env(num_envs=4, seed=seed, terrain="mixed")
@@ -380,11 +391,7 @@ def test_assist_split_below_keeps_one_scale_until_it_falls_there_then_one_per_po
     assert np.allclose(t.pose_scales, (0.0, 0.29, 0.2, 0.2))
     assert t.help.adaptive.scale == pytest.approx(0.2)   # the one s is no longer moved
     # saved and loaded: split stays split; a task saved before its split loads unsplit
-    buf = io.BytesIO()
-    torch.save(t.state_dict(), buf)
-    buf.seek(0)
-    v = FallRecoveryTask(cfg)
-    v.load_state_dict(torch.load(buf, weights_only=True))
+    v = reloaded(t, cfg)
     assert v.help.pose_adaptive is not None and np.array_equal(v.pose_scales, t.pose_scales)
     w = FallRecoveryTask(cfg)
     w.load_state_dict(FallRecoveryTask(cfg).state_dict())
@@ -418,11 +425,7 @@ def test_assist_split_on_rise_splits_once_a_pose_rises_unaided():
     assert stats["assisted_success/front"] == 0.5 and np.isnan(stats["assisted_success/left"])
     assert stats["unassisted_success/right"] == 1.0
     # saved before the split, loaded: the same average, the same split one rollout later
-    buf = io.BytesIO()
-    torch.save(t.state_dict(), buf)
-    buf.seek(0)
-    v = FallRecoveryTask(cfg)
-    v.load_state_dict(torch.load(buf, weights_only=True))
+    v = reloaded(t, cfg)
     v.in_first_episode[:] = False
     assert np.array_equal(v.help.unassisted_ema, t.help.unassisted_ema)
     for task in (t, v):
@@ -477,11 +480,7 @@ def test_assist_pose_pressure_lowers_every_pose_that_keeps_up_while_the_pooled_s
         w.end_rollout()
     assert w.help.pooled_ema < 0.5 and np.allclose(w.pose_scales, (0.55, 0.5, 0.5, 0.5))
     # the pooled average is saved and loaded
-    buf = io.BytesIO()
-    torch.save(t.state_dict(), buf)
-    buf.seek(0)
-    v = FallRecoveryTask(t.cfg)
-    v.load_state_dict(torch.load(buf, weights_only=True))
+    v = reloaded(t, t.cfg)
     assert v.help.pooled_ema == t.help.pooled_ema and np.array_equal(v.pose_scales, t.pose_scales)
     with pytest.raises(ValueError, match="assist_pose_pressure"):
         TaskConfig(assist_pose_pressure=True, force=force)   # one s for all poses: nothing to press
@@ -509,11 +508,7 @@ def test_assist_off_at_takes_a_pose_help_off_for_good_once_its_low_help_episodes
         stats = rollout(t, (2, 2))
         assert not t.help.pose_off.any(), k
     assert stats["low_help_success/left"] == pytest.approx(1 - 0.95 ** 8) and stats["low_help_success/front"] == 0.0
-    buf = io.BytesIO()
-    torch.save(t.state_dict(), buf)
-    buf.seek(0)
-    v = FallRecoveryTask(cfg)
-    v.load_state_dict(torch.load(buf, weights_only=True))
+    v = reloaded(t, cfg)
     v.in_first_episode[:] = False
     for task in (t, v):
         rollout(task, (2, 2))
