@@ -32,6 +32,13 @@ RISE_BANK_MIN = 64       # recorded states before a reset may start from one
 POSE_SMOOTHING = 0.05    # per-pose success averages: the share of the way moved per update
 
 
+def smooth_pose_rates(avg, counts, active=True):
+    """Move each pose's average `avg` (in place) POSE_SMOOTHING of the way to this update's rate,
+    for the poses with episodes in `counts` (per pose: episodes, of those successful) and `active`."""
+    seen = (counts[:, 0] > 0) & active
+    avg[seen] += POSE_SMOOTHING * (counts[seen, 1] / counts[seen, 0] - avg[seen])
+
+
 class HelpSchedule:
     """The time factor s of Eq. 4. "time": s = clip(1 - it / t_tag) (the paper). "adaptive": one
     `AdaptiveScale` moved by the band on the rollout's statistic (force.adapt_statistic), or one
@@ -76,8 +83,7 @@ class HelpSchedule:
             s = np.maximum(0.0, s - self.cfg.assist_spread * assist_offset)
         return np.where(assist_on, s, 0.0)
 
-    def end_rollout(self, stats, ep_stats_pose, frac_helped_count, first_episodes_running, off_pose,
-                    low_pose=None):
+    def end_rollout(self, stats, ep_stats_pose, frac_helped_count, first_episodes_running, off_pose, low_pose):
         """Move s by the band on this rollout (the first episodes, all started lying at once and
         cut short by stagger_start, say nothing of the policy: s is held until they are over).
         ep_stats_pose, off_pose, low_pose: per pose, (episodes ended, of those successful), of the
@@ -86,9 +92,7 @@ class HelpSchedule:
         if first_episodes_running:
             return
         if self.cfg.assist_split_on_rise is not None and self.pose_adaptive is None:   # the trigger, until it fires
-            seen = off_pose[:, 0] > 0
-            self.unassisted_ema[seen] += POSE_SMOOTHING * (
-                off_pose[seen, 1] / off_pose[seen, 0] - self.unassisted_ema[seen])
+            smooth_pose_rates(self.unassisted_ema, off_pose)
         if self.pose_adaptive is not None:
             # each pose's s by the band on its own assisted episodes, smoothed in proportion to
             # their share, so each average spans as many episodes as the one schedule's: on a
@@ -105,7 +109,7 @@ class HelpSchedule:
             for a, off, (count, ok) in zip(self.pose_adaptive, self.pose_off, ep_stats_pose):
                 if count > 0 and not off:
                     a.update(ok / count, weight=count / total, pressed=pressed)
-            if self.cfg.assist_off_at is not None and low_pose is not None:
+            if self.cfg.assist_off_at is not None:
                 self.take_help_off(low_pose)
             return
         if self.adaptive is None:
@@ -126,8 +130,7 @@ class HelpSchedule:
     def take_help_off(self, low_pose):
         """assist_off_at: each pose's smoothed success in its low-help episodes; a pose whose
         average reaches the level has its s set to 0, never moved again."""
-        seen = (low_pose[:, 0] > 0) & ~self.pose_off
-        self.low_help_ema[seen] += POSE_SMOOTHING * (low_pose[seen, 1] / low_pose[seen, 0] - self.low_help_ema[seen])
+        smooth_pose_rates(self.low_help_ema, low_pose, ~self.pose_off)
         for i in np.flatnonzero(~self.pose_off & (self.low_help_ema >= self.cfg.assist_off_at[1])):
             self.pose_off[i] = True
             self.pose_adaptive[i].scale = self.pose_adaptive[i].lowest = 0.0
@@ -324,10 +327,10 @@ class EpisodeStatistics:
         helped = actuated & assist_on
         self.helped += (np.sum(helped & (height > h2)), np.sum(helped))
 
-    def episode_end(self, poses, helped, rise, ok, help_level=None):
+    def episode_end(self, poses, helped, rise, ok, help_level):
         """help_level: each episode's help (its time factor) at its end, read with low_help."""
         off = ~helped & ~rise
-        if self.low_help > 0 and help_level is not None:
+        if self.low_help > 0:
             low = helped & (help_level > 0) & (help_level <= self.low_help)
             np.add.at(self.low_pose, poses[low], np.stack([np.ones(int(low.sum())), ok[low]], -1))
         self.off += (off.sum(), (off & ok).sum())
