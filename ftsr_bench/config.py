@@ -144,25 +144,6 @@ class TaskConfig:
     # front kept s 0.2-0.28, rose at ~1,300, and the run met the 60-minute bar (docs/results.md, "The
     # 60-minute bar"). None = never split (per pose from the start is assist_per_pose)
     assist_split_below: float | None = training_only(None)
-    # training: also split (as assist_split_below) once one pose's smoothed success in its
-    # unassisted (dropout) episodes reaches this. Why: the one s is moved by the pooled success,
-    # so a pose that rises unaided carries it down and the hardest pose loses its help before its
-    # own rise exists (docs/notebook/default_recipe.md, "Seeds 24 and 25"). None = only by s
-    assist_split_on_rise: float | None = training_only(None)
-    # training: with one s per pose (assist_per_pose), each pose's s is also lowered while the
-    # pooled success of all assisted episodes (smoothed as the one s's) is above the band and the
-    # pose's own is not below it: the pressure of one s on every pose that keeps up, and a pose
-    # that falls behind keeps its help. Why: with one s the poses that rise first carried it below
-    # the front's threshold on every seed measured, and with one s per pose the pressure was gone
-    # (docs/notebook/default_recipe.md, "Seeds 24 and 25" and "One help level per pose")
-    assist_pose_pressure: bool = training_only(False)
-    # training: (h, success): a pose's help goes to 0 for good once its smoothed success (0.05 per
-    # rollout) in its assisted episodes whose help ended in (0, h] reaches `success`. Why: the
-    # band holds a pose's s where its assisted success is inside the band, far above what its rise
-    # needs by then, and the front's unaided rise came only once its help was gone (seed 24: within
-    # 50 iterations from a threshold of ~0.05, not in 260 from ~0.11; "The help taken from the
-    # front"). Needs one s per pose and the spread (its low-help episodes). None = off
-    assist_off_at: tuple[float, float] | None = training_only(None)
     # training: motor headroom as part of the help. Each assisted episode's motors get their
     # no-load speeds times 1 + assist_motor_speed * s_ep (s_ep: the episode's time factor, with
     # the spread), so the torque-speed droop (robots.spec velocity_limit) comes back as s falls;
@@ -268,27 +249,6 @@ class TaskConfig:
             bad("assist_split_below", self.assist_split_below,
                 "None, or 0..1 with force.schedule 'adaptive', force.adapt_statistic 'episode_success' "
                 "and assist_per_pose False (per pose from the start)")
-        if self.assist_split_on_rise is not None and (
-                self.assist_per_pose or not per_pose_band or self.assist_dropout <= 0
-                or not 0.0 < self.assist_split_on_rise <= 1.0):
-            bad("assist_split_on_rise", self.assist_split_on_rise,
-                "None, or (0, 1] with force.schedule 'adaptive', force.adapt_statistic 'episode_success', "
-                "assist_dropout > 0 (its unassisted episodes) and assist_per_pose False")
-        if self.assist_pose_pressure and not (self.assist_per_pose and per_pose_band):
-            bad("assist_pose_pressure", self.assist_pose_pressure,
-                "False, or True with assist_per_pose True (force.schedule 'adaptive', force.adapt_statistic "
-                "'episode_success')")
-        if self.assist_off_at is not None:
-            off = self.assist_off_at
-            ok = (isinstance(off, (tuple, list)) and len(off) == 2
-                  and all(isinstance(v, numbers.Real) and not isinstance(v, bool) for v in off)
-                  and 0 < off[0] <= 1 and 0 < off[1] <= 1)
-            if not (ok and per_pose_band and self.assist_spread > 0 and (
-                    self.assist_per_pose or self.assist_split_below is not None or self.assist_split_on_rise is not None)):
-                bad("assist_off_at", off,
-                    "None, or (h, success) each in (0, 1] with one s per pose (assist_per_pose or a split), "
-                    "force.adapt_statistic 'episode_success' and assist_spread > 0")
-            object.__setattr__(self, "assist_off_at", (float(off[0]), float(off[1])))
         if not 0.0 <= self.assist_motor_speed <= 100.0:
             bad("assist_motor_speed", self.assist_motor_speed, "0..100")
         if not 0.0 <= self.rise_starts <= 1.0:

@@ -10,8 +10,7 @@ evaluation protocol runs without them. Their interface, as far as each needs it:
 | class          | settings                                              | what it does                                  |
 |----------------|-------------------------------------------------------|-----------------------------------------------|
 | HelpSchedule   | force.schedule, force.adapt_*, assist_per_pose,       | the help level s of Eq. 4: the paper's time    |
-|                | assist_split_below, assist_split_on_rise,             | factor, or the adaptive band, one or per pose  |
-|                | assist_pose_pressure, assist_off_at                   | (pressed by the pooled success; off for good)  |
+|                | assist_split_below                                    | factor, or the adaptive band, one or per pose  |
 | PoseCurriculum | pose, pose_curriculum                                 | which fallen pose an episode starts from       |
 | RiseStarts     | rise_starts, rise_start_capacity, rise_start_draw,    | resets part-way up the training's own rises    |
 |                | rise_start_mirror                                     | (rise_starts.py)                               |
@@ -32,32 +31,18 @@ RISE_BANK_MIN = 64       # recorded states before a reset may start from one
 POSE_SMOOTHING = 0.05    # per-pose success averages: the share of the way moved per update
 
 
-def smooth_pose_rates(avg, counts, active=True):
-    """Move each pose's average `avg` (in place) POSE_SMOOTHING of the way to this update's rate,
-    for the poses with episodes in `counts` (per pose: episodes, of those successful) and `active`."""
-    seen = (counts[:, 0] > 0) & active
-    avg[seen] += POSE_SMOOTHING * (counts[seen, 1] / counts[seen, 0] - avg[seen])
-
-
 class HelpSchedule:
     """The time factor s of Eq. 4. "time": s = clip(1 - it / t_tag) (the paper). "adaptive": one
     `AdaptiveScale` moved by the band on the rollout's statistic (force.adapt_statistic), or one
-    per pose (assist_per_pose), or one until it first falls to assist_split_below (or a pose's
-    smoothed unassisted success reaches assist_split_on_rise) and then one per pose, each a copy of it.
-    Per pose, assist_pose_pressure also lowers each pose's s while the pooled success is above the
-    band, and assist_off_at takes a pose's help to 0 for good once its low-help episodes succeed."""
+    per pose (assist_per_pose), or one until it first falls to assist_split_below and then one per
+    pose, each a copy of it."""
 
     def __init__(self, cfg):
         self.cfg = cfg
         self.adaptive = AdaptiveScale(cfg.force) if cfg.force.schedule == "adaptive" else None
         # assist_per_pose: one AdaptiveScale per pose (POSES order); `adaptive` then stays unused
         self.pose_adaptive = [AdaptiveScale(cfg.force) for _ in POSES] if cfg.assist_per_pose else None
-        self.splits = cfg.assist_split_below is not None or cfg.assist_split_on_rise is not None
-        # each pose's smoothed success in its unassisted (dropout) episodes: assist_split_on_rise's trigger
-        self.unassisted_ema = np.zeros(len(POSES))
-        self.pooled_ema = None                        # assist_pose_pressure: all assisted episodes' success
-        self.low_help_ema = np.zeros(len(POSES))      # assist_off_at: each pose's low-help success
-        self.pose_off = np.zeros(len(POSES), dtype=bool)   # assist_off_at: poses whose help is gone
+        self.splits = cfg.assist_split_below is not None
 
     def scale(self, iteration) -> float:
         """s in force (0 when the assist is not force guidance; the per-pose mean when split)."""
@@ -83,16 +68,12 @@ class HelpSchedule:
             s = np.maximum(0.0, s - self.cfg.assist_spread * assist_offset)
         return np.where(assist_on, s, 0.0)
 
-    def end_rollout(self, stats, ep_stats_pose, frac_helped_count, first_episodes_running, off_pose, low_pose):
+    def end_rollout(self, stats, ep_stats_pose, frac_helped_count, first_episodes_running):
         """Move s by the band on this rollout (the first episodes, all started lying at once and
         cut short by stagger_start, say nothing of the policy: s is held until they are over).
-        ep_stats_pose, off_pose, low_pose: per pose, (episodes ended, of those successful), of the
-        assisted ones, the unassisted ones, and the assisted ones whose help ended in (0, h] of
-        assist_off_at."""
+        ep_stats_pose: per pose, (assisted episodes ended, of those successful)."""
         if first_episodes_running:
             return
-        if self.cfg.assist_split_on_rise is not None and self.pose_adaptive is None:   # the trigger, until it fires
-            smooth_pose_rates(self.unassisted_ema, off_pose)
         if self.pose_adaptive is not None:
             # each pose's s by the band on its own assisted episodes, smoothed in proportion to
             # their share, so each average spans as many episodes as the one schedule's: on a
@@ -100,17 +81,9 @@ class HelpSchedule:
             # (help given back 2.7x as often at a success of 0.35, simulated) and that run's help
             # came off more slowly (s 0.47 at 800 iterations against 0.30)
             total = ep_stats_pose[:, 0].sum()
-            pressed = False
-            if self.cfg.assist_pose_pressure and total > 0:
-                x = float(ep_stats_pose[:, 1].sum() / total)
-                self.pooled_ema = x if self.pooled_ema is None else (
-                    self.pooled_ema + self.pose_adaptive[0].smoothing * (x - self.pooled_ema))
-                pressed = self.pooled_ema > self.cfg.force.adapt_high
-            for a, off, (count, ok) in zip(self.pose_adaptive, self.pose_off, ep_stats_pose):
-                if count > 0 and not off:
-                    a.update(ok / count, weight=count / total, pressed=pressed)
-            if self.cfg.assist_off_at is not None:
-                self.take_help_off(low_pose)
+            for a, (count, ok) in zip(self.pose_adaptive, ep_stats_pose):
+                if count > 0:
+                    a.update(ok / count, weight=count / total)
             return
         if self.adaptive is None:
             return
@@ -122,18 +95,9 @@ class HelpSchedule:
                 self.adaptive.update(stats["assisted_frac_above_h2"])
         elif ep[0] > 0:     # fraction of assisted episodes that succeeded
             self.adaptive.update(ep[1] / ep[0])
-        below, on_rise = self.cfg.assist_split_below, self.cfg.assist_split_on_rise
-        if ((below is not None and self.adaptive.scale <= below + 1e-9)
-                or (on_rise is not None and self.unassisted_ema.max() >= on_rise)):
+        below = self.cfg.assist_split_below
+        if below is not None and self.adaptive.scale <= below + 1e-9:
             self.split()
-
-    def take_help_off(self, low_pose):
-        """assist_off_at: each pose's smoothed success in its low-help episodes; a pose whose
-        average reaches the level has its s set to 0, never moved again."""
-        smooth_pose_rates(self.low_help_ema, low_pose, ~self.pose_off)
-        for i in np.flatnonzero(~self.pose_off & (self.low_help_ema >= self.cfg.assist_off_at[1])):
-            self.pose_off[i] = True
-            self.pose_adaptive[i].scale = self.pose_adaptive[i].lowest = 0.0
 
     def split(self):
         """From the one s to one per pose, each a copy of it (its s, smoothed statistic, lowest s
@@ -150,10 +114,7 @@ class HelpSchedule:
         start: the CSV's columns then do not change mid-run)."""
         if self.pose_adaptive is None and not self.splits:
             return {}
-        out = {f"force_scale/{p}": float(v) for p, v in zip(POSES, self.pose_scales(iteration))}
-        if self.cfg.assist_off_at is not None:
-            out.update({f"low_help_success/{p}": float(v) for p, v in zip(POSES, self.low_help_ema)})
-        return out
+        return {f"force_scale/{p}": float(v) for p, v in zip(POSES, self.pose_scales(iteration))}
 
     def state_dict(self):
         d = {}
@@ -161,25 +122,11 @@ class HelpSchedule:
             d["adaptive"] = self.adaptive.state_dict()
         if self.pose_adaptive is not None:
             d["pose_adaptive"] = [a.state_dict() for a in self.pose_adaptive]
-        if self.cfg.assist_split_on_rise is not None:
-            d["unassisted_ema"] = [float(v) for v in self.unassisted_ema]
-        if self.cfg.assist_pose_pressure:
-            d["pooled_ema"] = self.pooled_ema
-        if self.cfg.assist_off_at is not None:
-            d["low_help_ema"] = [float(v) for v in self.low_help_ema]
-            d["pose_off"] = [bool(v) for v in self.pose_off]
         return d
 
     def load_state_dict(self, d):
         if self.adaptive is not None and "adaptive" in d:
             self.adaptive.load_state_dict(d["adaptive"])
-        if "unassisted_ema" in d:
-            self.unassisted_ema[:] = d["unassisted_ema"]
-        if "pooled_ema" in d:
-            self.pooled_ema = None if d["pooled_ema"] is None else float(d["pooled_ema"])
-        if "low_help_ema" in d:
-            self.low_help_ema[:] = d["low_help_ema"]
-            self.pose_off[:] = d["pose_off"]
         if self.splits:   # split already, or not yet
             self.pose_adaptive = [AdaptiveScale(self.cfg.force) for _ in POSES] if "pose_adaptive" in d else None
         if self.pose_adaptive is not None and "pose_adaptive" in d:
@@ -310,16 +257,14 @@ class EpisodeStatistics:
     and the unassisted (dropout) ones. Rise starts count in neither (they say nothing of the rise
     from lying)."""
 
-    BUFFERS = ("steps", "helped", "pose", "off", "off_pose", "low_pose")
+    BUFFERS = ("steps", "helped", "pose", "off", "off_pose")
 
-    def __init__(self, low_help=0.0):
-        self.low_help = low_help     # assist_off_at's h: the assisted episodes whose help ended in (0, h]
+    def __init__(self):
         self.steps = np.zeros(4)     # sum(h > h1), sum(h > h2), sum |F|, count
         self.helped = np.zeros(2)    # the assisted envs' sum(h > h2), count
         self.pose = np.zeros((len(POSES), 2))   # per pose: assisted episodes ended, of those successful
         self.off = np.zeros(2)       # the same for the unassisted (dropout) episodes, all poses
         self.off_pose = np.zeros((len(POSES), 2))   # and per pose: when each pose first rises unaided
-        self.low_pose = np.zeros((len(POSES), 2))   # per pose, the assisted ones at low help (assist_off_at)
 
     def step(self, actuated, height, force, assist_on, h1, h2):
         self.steps += (np.sum(actuated & (height > h1)), np.sum(actuated & (height > h2)),
@@ -327,12 +272,8 @@ class EpisodeStatistics:
         helped = actuated & assist_on
         self.helped += (np.sum(helped & (height > h2)), np.sum(helped))
 
-    def episode_end(self, poses, helped, rise, ok, help_level):
-        """help_level: each episode's help (its time factor) at its end, read with low_help."""
+    def episode_end(self, poses, helped, rise, ok):
         off = ~helped & ~rise
-        if self.low_help > 0:
-            low = helped & (help_level > 0) & (help_level <= self.low_help)
-            np.add.at(self.low_pose, poses[low], np.stack([np.ones(int(low.sum())), ok[low]], -1))
         self.off += (off.sum(), (off & ok).sum())
         np.add.at(self.off_pose, poses[off], np.stack([np.ones(int(off.sum())), ok[off]], -1))
         np.add.at(self.pose, poses[helped], np.stack([np.ones(int(helped.sum())), ok[helped]], -1))

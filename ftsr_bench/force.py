@@ -119,16 +119,15 @@ class AdaptiveScale:
         self.scale, self.ema = cfg.adapt_start, None
         self.lowest = cfg.adapt_start
 
-    def update(self, statistic: float, weight: float = 1.0, pressed: bool = False) -> float:
+    def update(self, statistic: float, weight: float = 1.0) -> float:
         """statistic: this rollout's value of `cfg.adapt_statistic` (a fraction in [0, 1]);
         weight scales the smoothing (a per-pose schedule passes its pose's share of the
-        rollout's episodes, so its average spans as many episodes as the one schedule's);
-        pressed: lower s also while the average is inside the band (TaskConfig.assist_pose_pressure)."""
+        rollout's episodes, so its average spans as many episodes as the one schedule's)."""
         # plain floats: a numpy scalar here (a per-pose share count / total) would reach the
         # checkpoint, which torch.load(weights_only=True) then refuses to read
         x, weight = float(statistic), float(weight)
         self.ema = x if self.ema is None else self.ema + self.smoothing * weight * (x - self.ema)
-        if self.ema > self.cfg.adapt_high or (pressed and self.ema >= self.cfg.adapt_low):
+        if self.ema > self.cfg.adapt_high:
             self.scale = max(0.0, self.scale - self.cfg.adapt_step)
         elif self.ema < self.cfg.adapt_low:
             self.scale = min(1.0, self.lowest + self.cfg.adapt_giveback, self.scale + self.cfg.adapt_step)

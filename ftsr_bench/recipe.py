@@ -158,7 +158,8 @@ ANY = object()
 REMOVED = {"task.force.form": "wrench", "task.force.lift_max": ANY, "task.force.withdraw": "scale",
            "task.force.h_floor": ANY, "task.force.adapt_stall": 0, "task.force.adapt_stall_factor": ANY,
            "task.force.adapt_stall_ceiling": ANY, "task.rise_start_help_share": 1.0,
-           "ppo.noise_correlation": 0.0, "task.assist_shown_share": 0.0}
+           "ppo.noise_correlation": 0.0, "task.assist_shown_share": 0.0, "task.assist_split_on_rise": None,
+           "task.assist_pose_pressure": False, "task.assist_off_at": None}
 
 
 def drop_removed(values: dict, prefix: str = "", where: str = "recipe") -> dict:

@@ -50,11 +50,6 @@ Training-only options (`TaskConfig`; the evaluation protocol switches them all o
 | assist_spread    | each assisted episode's time factor max(0, s - spread v), v ~ U(0, 1)    |
 | assist_per_pose  | one adaptive s per fallen pose, each by the band on its own episodes     |
 | assist_split_below | one s until it first falls to this, then one per pose (each from it)   |
-| assist_split_on_rise | also split once a pose's smoothed unassisted success reaches this    |
-| assist_pose_pressure | per pose: each s also lowered while the pooled success is above the |
-|                  | band (and its own not below it)                                          |
-| assist_off_at    | (h, success): a pose's help off for good once its episodes at help in    |
-|                  | (0, h] succeed that often (smoothed)                                     |
 | assist_motor_speed | K: each assisted episode's motor no-load speeds x (1 + K s_ep)         |
 | pose_curriculum  | poses sampled with weight 1 - smoothed success + 0.2                     |
 | rise_starts      | fraction of resets from a state recorded part-way up an earlier rise,     |
@@ -302,10 +297,10 @@ class FallRecoveryTask:
         self._ep_rose = np.zeros(n, dtype=bool)
         self._ep_fell_after = np.zeros(n, dtype=bool)
         self.rises = RiseStarts(cfg, n, self.J, self.max_steps, sp.success_height, self.joint_mirror)
-        self.episodes = EpisodeStatistics(cfg.assist_off_at[0] if cfg.assist_off_at is not None else 0.0)
+        self.episodes = EpisodeStatistics()
         self._stats, self._stats_helped = self.episodes.steps, self.episodes.helped
         self._ep_stats_pose, self._ep_stats_off = self.episodes.pose, self.episodes.off
-        self._ep_stats_off_pose, self._ep_stats_low_pose = self.episodes.off_pose, self.episodes.low_pose
+        self._ep_stats_off_pose = self.episodes.off_pose
         # the curricula's buffers under the task's names (the same arrays; checkpoints use them)
         self.pose_success, self.rise_bank = self.poses.success, self.rises.bank
         self.rise_start, self.rise_bin = self.rises.start, self.rises.bin
@@ -532,8 +527,7 @@ class FallRecoveryTask:
                 if np.any(~rise):   # the pose curriculum and the statistics are of rises from lying
                     self.poses.episode_end(self.pose_idx[done_ids[~rise]], ok[~rise])
                 # assisted episodes are never rise starts
-                self.episodes.episode_end(self.pose_idx[done_ids], self.assist_on[done_ids], rise, ok,
-                                          info["final_assist_scale"])
+                self.episodes.episode_end(self.pose_idx[done_ids], self.assist_on[done_ids], rise, ok)
                 self.rises.episode_end(done_ids, rise, ok)
             info["final_pose"] = self.pose_idx[done_ids].copy()
             if self.curriculum is not None:
@@ -581,8 +575,7 @@ class FallRecoveryTask:
         stats = self.episodes.summary()
         if self._stats[3] > 0:   # a rollout entirely inside the unactuated window says nothing
             self.schedule.update(stats["frac_above_h1"], stats["frac_above_h2"], stats["mean_force"])
-            self.help.end_rollout(stats, self._ep_stats_pose, self._stats_helped[1], self.in_first_episode.any(),
-                                  self._ep_stats_off_pose, self._ep_stats_low_pose)
+            self.help.end_rollout(stats, self._ep_stats_pose, self._stats_helped[1], self.in_first_episode.any())
         stats.update(self.episodes.episode_summary())
         stats.update(self.rises.end_rollout())
         stats.update(self.help.columns(self.iteration))

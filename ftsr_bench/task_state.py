@@ -14,7 +14,7 @@ BUFFERS = ("t", "idle", "action", "last_action", "last_last_action", "last_qvel"
            "force", "torque", "history", "_stats", "pose_idx", "pose_success", "assist_on",
            "assist_offset", "_ep_stats_off", "in_first_episode", "_stats_helped",
            "_ep_stats_pose", "rise_start", "_rise_reached", "_ep_stats_rise", "rise_bin",
-           "_ep_rose", "_ep_fell_after", "_ep_stats_off_pose", "_ep_stats_low_pose")
+           "_ep_rose", "_ep_fell_after", "_ep_stats_off_pose")
 
 
 def full_state(task) -> dict:

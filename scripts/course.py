@@ -18,10 +18,10 @@ from pathlib import Path
 POSES = ("front", "back", "left", "right")
 # the training columns kept per row: the help, and per pose the help, the pose curriculum's
 # smoothed success, the assisted episodes' success (blank in runs from before it was logged), the
-# unassisted (dropout) success and the smoothed low-help success (task.assist_off_at; blank without it)
+# unassisted (dropout) success
 COLUMNS = ("force/scale", *(f"force_scale/{p}" for p in POSES), *(f"pose_success/{p}" for p in POSES),
            *(f"assisted_success/{p}" for p in POSES), "unassisted_episode_success",
-           *(f"unassisted_success/{p}" for p in POSES), *(f"low_help_success/{p}" for p in POSES), "stage",
+           *(f"unassisted_success/{p}" for p in POSES), "stage",
            "time/train_total_s")
 
 

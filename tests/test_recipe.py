@@ -154,8 +154,7 @@ def test_the_evaluation_protocol_is_the_schema_s_training_only_fields_at_their_d
                          assist_motor_speed=2.0, history=3, action_clip=3.0, initial_stage=1,
                          force=dataclasses.replace(TaskConfig().force, schedule="adaptive",
                                                    adapt_statistic="episode_success"),
-                         assist_split_below=0.2, assist_split_on_rise=0.25, stood_reward_stage=2,
-                         assist_off_at=(0.1, 0.35))
+                         assist_split_below=0.2, stood_reward_stage=2)
     ev = eval_config(trained, "mujoco", "flat", 8, 0)
     marked = training_only_fields()
     assert {"assist_dropout", "rise_starts", "stage_heights", "pose_curriculum", "stagger_start"} <= set(marked)
@@ -166,7 +165,7 @@ def test_the_evaluation_protocol_is_the_schema_s_training_only_fields_at_their_d
             assert getattr(ev, f.name) == getattr(trained, f.name), f.name
     for name in marked:   # the test above exercised each mark: the trained value was not the default
         # (the per-pose settings exclude the split settings set here)
-        if name not in ("dr", "rise_start_draw", "assist_per_pose", "assist_pose_pressure"):
+        if name not in ("dr", "rise_start_draw", "assist_per_pose"):
             assert getattr(trained, name) != marked[name], name
 
 
@@ -230,6 +229,14 @@ def test_removed_mechanisms_read_where_off_and_are_refused_where_on(tmp_path):
     assert json.loads(mixed.read_text())["task"]["assist_shown_share"] == 0.5
     with pytest.raises(RecipeError, match="sets task.assist_shown_share = 0.5, a mechanism removed"):
         resolve(mixed)
+    for record, key, value in (("sr24", "assist_split_on_rise", 0.25), ("pp27", "assist_pose_pressure", True)):
+        with pytest.raises(RecipeError, match=f"sets task.{key} = {value!r}, a mechanism removed"):
+            resolve(ROOT / f"docs/notebook/run_records/{record}/config.json")
+    pressed = json.loads((ROOT / "docs/notebook/run_records/pp27/config.json").read_text())
+    pressed["task"]["assist_pose_pressure"] = False
+    (tmp_path / "pressed.json").write_text(json.dumps(pressed))
+    with pytest.raises(RecipeError, match=r"sets task.assist_off_at = \[0.1, 0.35\], a mechanism removed"):
+        resolve(tmp_path / "pressed.json")
     d, task, ppo = checkpoint.load(ROOT / "checkpoints/ftsr_hour_flat_s12.pt")   # saved with them, off
     assert task.force.schedule == "adaptive"
     text = (ROOT / "configs" / "ftsr_hour_flat.toml").read_text()

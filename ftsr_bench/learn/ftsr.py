@@ -127,7 +127,7 @@ class TaskPPO(PPO):
                       "assisted_frac_above_h2": rollout["assisted_frac_above_h2"],
                       "force/scale": self.task.force_scale})
         stats.update({k: v for k, v in rollout.items()
-                      if k.startswith(("pose_success/", "unassisted_success/", "assisted_success/", "force_scale/", "low_help_success/", "rise_bank/", "rise_start_success/"))
+                      if k.startswith(("pose_success/", "unassisted_success/", "assisted_success/", "force_scale/", "rise_bank/", "rise_start_success/"))
                       or k.endswith("_episode_success")})
         if self.replay is not None:   # every iteration, so progress.csv has the columns from row 1
             stats.setdefault("loss/auxiliary", 0.0)
