@@ -17,12 +17,11 @@ from pathlib import Path
 
 POSES = ("front", "back", "left", "right")
 # the training columns kept per row: the help, and per pose the help, the pose curriculum's
-# smoothed success, the assisted episodes' success (blank in runs from before it was logged), the
-# unassisted (dropout) success
+# smoothed success, the assisted episodes' success (blank in runs from before it was logged) and
+# the unassisted (dropout) success
 COLUMNS = ("force/scale", *(f"force_scale/{p}" for p in POSES), *(f"pose_success/{p}" for p in POSES),
            *(f"assisted_success/{p}" for p in POSES), "unassisted_episode_success",
-           *(f"unassisted_success/{p}" for p in POSES), "stage",
-           "time/train_total_s")
+           *(f"unassisted_success/{p}" for p in POSES), "stage", "time/train_total_s")
 
 
 def _read(path: Path) -> list[dict]:
