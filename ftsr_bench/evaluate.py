@@ -11,7 +11,7 @@ from . import checkpoint
 from .config import DomainRandomization, TaskConfig, training_only_fields
 from .learn.config import NETWORK_PRESETS
 from .learn.networks import ActorCritic
-from .metrics import EpisodeMetrics, summarize
+from .metrics import NEAR_MISS_M, EpisodeMetrics, summarize
 from .task import FINAL_STATE_FIELDS, FallRecoveryTask
 from backends.terrain import spawn_type_of
 
@@ -201,6 +201,8 @@ def format_result(res: dict) -> str:
     for level, v in res.get("per_level_success", {}).items():
         lines.append(f"  on level {level:<8} {v:5.1f} %")
     lines += [f"rose / fell after  {num(res.get('rose_rate'), ' %', 1)} / {num(res.get('fell_after_rising_rate'), ' %', 1)}",
+              f"near miss          {num(res.get('near_miss_rate'), ' %', 1)}   (never above the success height, "
+              f"peaked within {100 * NEAR_MISS_M:.0f} cm under it)",
               f"E_feet             {num(res['e_feet'], ' cm^2')}   (over the successful episodes)",
               f"E_smth             {num(res['e_smth'])}",
               f"E_engy             {num(res['e_engy'], ' J')}"]

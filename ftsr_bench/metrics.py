@@ -23,6 +23,9 @@ drops its stand reads like one that never rose, and the two need different fixes
 | fell_after_rising_rate | % of episodes that rose and later dropped below h_fall (failures)   |
 | fall_time_s            | median time from the episode's start (s) of that first drop; None   |
 |                        | when no episode fell after rising                                   |
+| near_miss_rate         | % of episodes that never rose above h_succ but peaked within        |
+|                        | NEAR_MISS_M (5 cm) under it (a stand in a crouch under the rule     |
+|                        | fails it in every episode whose rise does not overshoot)            |
 """
 from __future__ import annotations
 
@@ -40,6 +43,9 @@ def track_success(rose, fell_after, height, h_succ, h_fall):
     return first_drop
 
 
+NEAR_MISS_M = 0.05   # m under h_succ: the band of `near_miss_rate`
+
+
 class EpisodeMetrics:
     def __init__(self, num_envs, leg_idx, h_succ, h_fall, dt=0.02, unactuated_steps=30):
         n = num_envs
@@ -48,6 +54,7 @@ class EpisodeMetrics:
         self.stood = np.zeros(n, bool)
         self.fell_after = np.zeros(n, bool)
         self.fall_step = np.full(n, -1, np.int64)   # the step of the first drop after rising
+        self.peak = np.full(n, -np.inf)             # the base's highest point so far (m)
         self.t = np.zeros(n, np.int64)
         self.feet_sum = np.zeros(n)
         self.stand_steps = np.zeros(n)
@@ -80,6 +87,7 @@ class EpisodeMetrics:
         self.last_feet = foot_pos.copy()
         first_drop = track_success(self.stood, self.fell_after, height, self.h_succ, self.h_fall)
         self.fall_step[first_drop] = self.t[first_drop]
+        np.maximum(self.peak, height, out=self.peak)
 
     def result(self):
         succ = self.stood & ~self.fell_after
@@ -91,6 +99,8 @@ class EpisodeMetrics:
             "stood": self.stood.copy(),
             "fell_after": self.fell_after.copy(),
             "fall_time_s": np.where(self.fall_step >= 0, self.fall_step * self.dt, np.nan),
+            # never above h_succ, but within NEAR_MISS_M under it
+            "near_miss": ~self.stood & (self.peak > self.h_succ - NEAR_MISS_M),
         }
 
 
@@ -106,4 +116,6 @@ def summarize(per_env: dict, ids=None) -> dict:
         out["rose_rate"] = float(100.0 * per_env["stood"][sel].mean())
         out["fell_after_rising_rate"] = float(100.0 * fell.mean())
         out["fall_time_s"] = float(np.median(per_env["fall_time_s"][sel][fell])) if fell.any() else None
+    if "near_miss" in per_env and len(succ):
+        out["near_miss_rate"] = float(100.0 * per_env["near_miss"][sel].mean())
     return out

@@ -124,3 +124,17 @@ def test_the_metrics_read_the_state_a_finished_episode_ended_in():
     assert step(rec.feet[-1], rec.feet[-2]) < 0.5    # the lying robot's last step, not a jump
     assert step(task.state.foot_pos, rec.feet[-2]) > 2.0    # what the reset put there instead
     assert np.abs(rec.q[-1] - rec.q[-2]).max() < 0.05
+
+
+def test_a_stand_just_under_the_success_height_is_a_near_miss():
+    # 0.64 m held: 1 cm under the 0.65 m rule, a failure counted apart; 0.55 m is not near; a rise
+    # above 0.65 m is a success, not a near miss
+    assert run([0.1, 0.5, 0.64, 0.64])["near_miss"][0]
+    assert not run([0.1, 0.5, 0.55, 0.55])["near_miss"][0]
+    r = run([0.1, 0.5, 0.66, 0.64])
+    assert r["success"][0] and not r["near_miss"][0]
+    per = {"success": np.array([True, False, False, False]), "stood": np.array([True, False, False, False]),
+           "fell_after": np.zeros(4, bool), "fall_time_s": np.full(4, np.nan),
+           "near_miss": np.array([False, True, True, False]),
+           "e_feet": np.ones(4), "e_smth": np.ones(4), "e_engy": np.ones(4)}
+    assert summarize(per)["near_miss_rate"] == 50.0
