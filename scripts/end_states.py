@@ -6,13 +6,12 @@ first stage height: the training task's rule) passed IDLE_S, where Table II's te
 would end them (the checkpoint's own task.idle_s by default).
 Flat MuJoCo, the evaluation protocol's task, the student policy, no help (or a fixed one):
 python scripts/end_states.py CHECKPOINT [ENVS_PER_POSE] [SECONDS] [ASSIST_SCALE] [IDLE_S]"""
+import dataclasses
 import os
 import sys
 
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import numpy as np
-
-import robots
 
 from ftsr_bench.evaluate import eval_config, policy_actions, policy_from_checkpoint, with_fixed_assist
 from ftsr_bench.rotations import tilt_of
@@ -27,20 +26,21 @@ seconds = float(sys.argv[3]) if len(sys.argv) > 3 else 6.0
 assist = float(sys.argv[4]) if len(sys.argv) > 4 and sys.argv[4] != "none" else None
 ac, cfg, _, _ = policy_from_checkpoint(ckpt)
 idle_s = float(sys.argv[5]) if len(sys.argv) > 5 else cfg.idle_s
-h1 = (cfg.stage_heights or robots.get(cfg.robot).stage_heights)[0]
 print(f"{ckpt}: {n} episodes per pose, {seconds:g} s, help {assist if assist is not None else 'none'}")
 print(f"pose  | stood | sat | lying | between | mean height (m) | lying idle past {idle_s:g} s")
 for pose in POSES:
-    task_cfg = eval_config(cfg, "mujoco", "flat", n, 5, pose=pose)
+    # the training's stage heights, so that the task's own lying-idle counter uses the training's h1
+    # (they enter the rewards and the stage rule, not the observation or the help's target)
+    task_cfg = dataclasses.replace(eval_config(cfg, "mujoco", "flat", n, 5, pose=pose),
+                                   stage_heights=cfg.stage_heights)
     if assist is not None:
         task_cfg = with_fixed_assist(task_cfg, assist)
     task = FallRecoveryTask(task_cfg)
     obs = task.obs
-    idle, longest_idle = np.zeros(n, np.int64), np.zeros(n, np.int64)
+    longest_idle = np.zeros(n, np.int64)
     for _ in range(int(round(seconds / POLICY_DT))):   # shorter than the protocol's episode: no reset
         obs, *_ = task.step(policy_actions(ac, obs))
-        idle = np.where(task.state.trunk_contact & (task.height < h1), idle + 1, 0)
-        longest_idle = np.maximum(longest_idle, idle)
+        longest_idle = np.maximum(longest_idle, task.idle)
     h = task.height.copy()
     tilt = np.degrees(tilt_of(task.state.base_quat))
     stood = h > cfg.curriculum.success_height
