@@ -98,18 +98,22 @@ def test_the_default_recipe_is_the_hour_recipe_with_two_changes_then_the_terrain
     assert paper.task.force.schedule == "time" and paper.run.init_from is None and paper.run.stages == ()
 
 
-def test_the_stand_height_candidate_is_the_default_with_stage_1_s_target_at_0_74():
-    """configs/ftsr_stand_height.toml changes h2 (stage 1's target) and nothing else, its terrain
-    stage included."""
+def test_the_stand_candidate_is_the_default_with_h2_at_0_74_and_r_w_once_stood_on_terrain():
+    """configs/ftsr_stand.toml changes h2 (stage 1's target) for the whole run and adds
+    task.stood_reward_stage = 2 to the terrain stage, and nothing else."""
     import dataclasses
     from pathlib import Path
 
     from ftsr_bench.recipe import resolve
     root = Path(__file__).resolve().parents[1]
-    cand, default = resolve(root / "configs" / "ftsr_stand_height.toml", seed=30), resolve(method="ftsr", seed=30)
+    cand, default = resolve(root / "configs" / "ftsr_stand.toml", seed=30), resolve(method="ftsr", seed=30)
     assert default.task.stage_heights == (0.4, 0.7, 0.75) and cand.task.stage_heights == (0.4, 0.74, 0.75)
     assert dataclasses.replace(cand.task, stage_heights=default.task.stage_heights) == default.task
-    assert cand.ppo == default.ppo and cand.run == default.run
+    assert cand.task.stood_reward_stage is None and cand.ppo == default.ppo
+    (stage,), (default_stage,) = cand.run.stages, default.run.stages
+    assert stage.from_iteration == default_stage.from_iteration
+    assert stage.settings == {**default_stage.settings, "task.stood_reward_stage": 2}
+    assert dataclasses.replace(cand.run, stages=default.run.stages) == default.run
 
 
 def test_the_stage_in_docs_config_md_is_the_default_recipe_s(tmp_path):
