@@ -32,6 +32,16 @@ def build(method, task_cfg: TaskConfig, ppo_cfg: PPOConfig, seed: int):
     return env, learner
 
 
+def restore(env, learner, d: dict):
+    """Put a checkpoint's exact training state (`checkpoint.load`'s dict) into a `build`'s env and
+    learner: the learner's weights, optimizer and RNG, the task's envs, help and buffers, and the
+    observation the next rollout starts from."""
+    learner.load_state_dict(d["state"])
+    if "env_state" in d.get("extra", {}) and hasattr(env.task, "load_full_state"):
+        env.task.load_full_state(d["extra"]["env_state"])
+        learner.obs = learner._groups(None, {"groups": env.task.obs, "is_student": env.task.is_student})
+
+
 def configs_for(method, robot, backend, terrain, num_envs, iterations, seed, settings: dict | None = None):
     """(TaskConfig, PPOConfig) of a method preset at this robot, size and length, with `settings`
     (dotted keys of the recipe schema, e.g. {"task.rise_starts": 0.3}) on top. What is derived
@@ -346,10 +356,7 @@ def train(method, task_cfg, ppo_cfg, iterations: int, out: Path, seed: int = 0, 
             log("warning: update_precision bfloat16 on a CPU without " + " / ".join(BF16_CPU_FLAGS)
                 + ": the update runs ~4x slower than float32 here (docs/results.md, \"Learner timing\")")
         if resuming:
-            learner.load_state_dict(d["state"])
-            if "env_state" in d.get("extra", {}) and hasattr(env.task, "load_full_state"):
-                env.task.load_full_state(d["extra"]["env_state"])
-                learner.obs = learner._groups(None, {"groups": env.task.obs, "is_student": env.task.is_student})
+            restore(env, learner, d)
             log(f"resumed from {last} at iteration {learner.iteration}")
         elif init_from:
             d0 = warm_start[0]

@@ -28,15 +28,13 @@ import baselines
 from ftsr_bench import checkpoint
 from ftsr_bench.config import POSES
 from ftsr_bench.learn.ppo import gaussian_logp
-from ftsr_bench.train import build
+from ftsr_bench.train import build, restore
 
 ckpt = sys.argv[1]
 rollouts = int(sys.argv[2]) if len(sys.argv) > 2 else 1
 d, task_cfg, ppo_cfg = checkpoint.load(ckpt)
 env, learner = build(baselines.get(d["method"]), task_cfg, ppo_cfg, task_cfg.seed)
-learner.load_state_dict(d["state"])
-env.task.load_full_state(d["extra"]["env_state"])
-learner.obs = learner._groups(None, {"groups": env.task.obs, "is_student": env.task.is_student})
+restore(env, learner, d)
 task = env.task
 
 # the group of each env at each step, read before the step (the episode the action belongs to)
@@ -81,6 +79,7 @@ for _ in range(rollouts):
             contrib[label, h] = contrib.get((label, h), 0) + vec
             samples[label] = samples.get(label, 0) + int(m.sum())
             abs_adv[label] = abs_adv.get(label, 0.0) + float(adv[m].abs().sum())
+
 
 def cos(a, b):
     return float(torch.dot(a, b) / (a.norm() * b.norm() + 1e-12))

@@ -132,7 +132,7 @@ def test_imitation_pulls_the_mean_toward_the_replayed_actions():
 
 
 def test_resume_with_imitation_is_bit_exact(tmp_path):
-    from ftsr_bench.train import build, save_checkpoint
+    from ftsr_bench.train import build, restore, save_checkpoint
     env, a = _learner(seed=3, imitation_min_samples=1)
     a.iterate()
     b0 = a.collect()   # some samples in the replay, so the loss acts in the next update
@@ -144,9 +144,7 @@ def test_resume_with_imitation_is_bit_exact(tmp_path):
     w1 = {k: v.clone() for k, v in a.policy.state_dict().items()}
     d, task_cfg, ppo_cfg = checkpoint.load(tmp_path / "c.pt")
     env2, b = build(m, task_cfg, ppo_cfg, 99)
-    b.load_state_dict(d["state"])
-    env2.task.load_full_state(d["extra"]["env_state"])
-    b.obs = b._groups(None, {"groups": env2.task.obs, "is_student": env2.task.is_student})
+    restore(env2, b, d)
     s2 = b.iterate()
     assert s1["loss/auxiliary"] > 0 and s1["loss/auxiliary"] == s2["loss/auxiliary"]
     for k, v in b.policy.state_dict().items():

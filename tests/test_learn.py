@@ -130,11 +130,9 @@ def test_resume_is_bit_exact(tmp_path, evaluate_between):
     s1 = a.iterate()
     w1 = {k: v.clone() for k, v in a.policy.state_dict().items()}
     d, task_cfg, ppo_cfg = checkpoint.load(tmp_path / "c.pt")
-    from ftsr_bench.train import build
+    from ftsr_bench.train import build, restore
     env2, b = build(m, task_cfg, ppo_cfg, 99)    # a different seed: everything must come from the file
-    b.load_state_dict(d["state"])
-    env2.task.load_full_state(d["extra"]["env_state"])
-    b.obs = b._groups(None, {"groups": env2.task.obs, "is_student": env2.task.is_student})
+    restore(env2, b, d)
     s2 = b.iterate()
     for k, v in b.policy.state_dict().items():
         assert torch.equal(v, w1[k]), k
