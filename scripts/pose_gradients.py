@@ -98,8 +98,8 @@ for label in sorted(samples):
     print(f"{name:12} | {samples[label] / n_all:7.3f} | {abs_adv[label] / samples[label]:8.3f} | "
           f"{float(c.norm() / total.norm()):15.3f} | {cos(c, total - c):+14.3f} | {cos(*halves[label]):+.3f}")
 for p, pose in enumerate(POSES):   # a pose's whole part against the other poses'
-    c = sum(sum(halves[label]) for label in samples if label // len(KINDS) == p)
     a = sum(halves[label][0] for label in samples if label // len(KINDS) == p)
     b = sum(halves[label][1] for label in samples if label // len(KINDS) == p)
+    c = a + b
     print(f"{pose:12} | all of its groups: |c| / |sum c| {float(c.norm() / total.norm()):.3f}, "
           f"cos(c, other poses) {cos(c, total - c):+.3f}, cos(halves) {cos(a, b):+.3f}")
